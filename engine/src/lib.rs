@@ -1,0 +1,33 @@
+//! panofleet-engine: the core of the panofleet simulation — components, resources, the tick
+//! schedule and its system sets, the `Plugin` trait and the `Sim` builder, seeded random
+//! streams, scene files and map sources. It holds no policy and no rendering.
+
+pub mod components;
+pub mod distance;
+pub mod grid;
+pub mod io;
+pub mod map;
+pub mod motion;
+pub mod resources;
+pub mod rng;
+pub mod scene;
+pub mod schedule;
+pub mod sim;
+pub mod sync;
+
+pub use bevy_ecs;
+pub use glam;
+
+/// The names most code using the engine needs.
+pub mod prelude {
+    pub use crate::components::*;
+    pub use crate::distance::{DistanceTable, DistanceTables, UNREACHABLE};
+    pub use crate::grid::{Action, Cell, GridMap};
+    pub use crate::resources::*;
+    pub use crate::scene::{Instance, PolicySpec, Scene, SceneError};
+    pub use crate::schedule::SimSystems;
+    pub use crate::sim::{
+        AgentSnapshot, Plugin, PluginGroup, PolicyFactory, Sim, SimBuilder, SimError,
+    };
+    pub use crate::sync::{GoalDistances, PolicyTiming};
+}

@@ -1,0 +1,68 @@
+//! Seeded random streams: every random draw comes from a ChaCha8 stream derived from
+//! (scene seed, purpose, stable id), so results do not depend on thread count or draw order
+//! across purposes.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// The random generator type of every stream.
+pub type StreamRng = ChaCha8Rng;
+
+fn splitmix64(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// FNV-1a hash of a purpose string (stable across platforms and releases).
+pub fn purpose_hash(purpose: &str) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for b in purpose.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01B3);
+    }
+    h
+}
+
+/// The stream for `purpose` (e.g. `"map"`, `"greedy.tiebreak"`) and a stable `id`
+/// (an agent index, an episode number, a sensor id) under `seed`.
+pub fn stream(seed: u64, purpose: &str, id: u64) -> StreamRng {
+    let mut state =
+        seed ^ purpose_hash(purpose).rotate_left(17) ^ id.wrapping_mul(0xD6E8_FEB8_6659_FD93);
+    let mut bytes = [0u8; 32];
+    for chunk in bytes.chunks_exact_mut(8) {
+        chunk.copy_from_slice(&splitmix64(&mut state).to_le_bytes());
+    }
+    ChaCha8Rng::from_seed(bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    #[test]
+    fn streams_are_reproducible_and_distinct() {
+        let a: Vec<u64> = (0..4)
+            .map(|_| 0)
+            .scan(stream(7, "map", 0), |r, _| Some(r.next_u64()))
+            .collect();
+        let b: Vec<u64> = (0..4)
+            .map(|_| 0)
+            .scan(stream(7, "map", 0), |r, _| Some(r.next_u64()))
+            .collect();
+        let c: Vec<u64> = (0..4)
+            .map(|_| 0)
+            .scan(stream(7, "map", 1), |r, _| Some(r.next_u64()))
+            .collect();
+        let d: Vec<u64> = (0..4)
+            .map(|_| 0)
+            .scan(stream(7, "agents", 0), |r, _| Some(r.next_u64()))
+            .collect();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert_ne!(a, d);
+    }
+}

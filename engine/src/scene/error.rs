@@ -1,0 +1,93 @@
+//! Scene errors: each names the file, line:column, the field and what was expected.
+
+use std::path::{Path, PathBuf};
+
+use crate::map::MapError;
+
+/// Something wrong with a scene file or what it refers to.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The scene file could not be read.
+    #[error("{}: cannot read the scene file: {source}; check the path", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The RON text does not parse into a scene.
+    #[error("{file}:{line}:{col}: {message}; {fix}")]
+    Syntax {
+        /// The scene file.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        col: usize,
+        /// What the parser found.
+        message: String,
+        /// How to fix it.
+        fix: String,
+    },
+    /// The scene parses but a field has a value that cannot work.
+    #[error("{file}:{line}:{col}: field `{field}`: {message}; {fix}")]
+    Invalid {
+        /// The scene file.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        col: usize,
+        /// Path of the field, e.g. `agents[3].start`.
+        field: String,
+        /// What is wrong.
+        message: String,
+        /// How to fix it.
+        fix: String,
+    },
+    /// A map or scenario file the scene refers to is malformed.
+    #[error(transparent)]
+    Map(#[from] MapError),
+}
+
+/// How a scene file is named in errors.
+pub fn display_file(path: Option<&Path>) -> String {
+    path.map_or_else(
+        || "<scene built in code>".to_string(),
+        |p| p.display().to_string(),
+    )
+}
+
+/// A fix suggestion for a RON parse error.
+pub(crate) fn ron_fix(code: &ron::Error) -> String {
+    use ron::Error as E;
+    match code {
+        E::MissingStructField { field, .. } => format!(
+            "add the field `{field}: …` (see scenes/README.md for every field and its default)"
+        ),
+        E::NoSuchStructField { expected, .. } => {
+            format!(
+                "remove or rename it; the fields here are: {}",
+                expected
+                    .iter()
+                    .map(|s| format!("`{s}`"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        }
+        E::NoSuchEnumVariant { expected, .. } => {
+            format!(
+                "use one of: {}",
+                expected
+                    .iter()
+                    .map(|s| format!("`{s}`"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        }
+        E::DuplicateStructField { .. } => "give each field once".to_string(),
+        _ => "check the RON syntax at that place (see scenes/README.md for the scene format)"
+            .to_string(),
+    }
+}

@@ -1,0 +1,635 @@
+//! Reading scene files, resolving their map and agents into an [`Instance`], and validating
+//! every field that parsing alone cannot check.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use super::error::{SceneError, display_file, ron_fix};
+use super::locate::{locate, parse_path};
+use super::model::{AgentsSpec, MapSpec, ObstacleSpec, PolicySpec, Scene, SceneSource};
+use crate::distance::{DistanceTable, UNREACHABLE};
+use crate::grid::{Cell, GridMap};
+use crate::map::{self, AgentPlacement, MapError, Origin, TestSetInstance};
+use crate::resources::{Boundary, RewardTable, RobotModel};
+use crate::rng::stream;
+
+/// A resolved scenario: the map and every agent's start and goal.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Instance {
+    /// The grid.
+    pub map: GridMap,
+    /// Starts and goals.
+    pub agents: AgentPlacement,
+}
+
+/// Overrides for `${VAR}` expansion in scene paths; variables not listed come from the
+/// environment.
+#[derive(Clone, Debug, Default)]
+pub struct PathVars(pub HashMap<String, String>);
+
+impl PathVars {
+    fn get(&self, name: &str) -> Option<String> {
+        self.0
+            .get(name)
+            .cloned()
+            .or_else(|| std::env::var(name).ok())
+    }
+}
+
+impl Scene {
+    /// Reads and validates a scene file.
+    pub fn load(path: &Path) -> Result<Scene, SceneError> {
+        Self::load_with(path, &PathVars::default())
+    }
+
+    /// Reads a scene file, expanding `${VAR}` in its paths from `vars` then the environment.
+    pub fn load_with(path: &Path, vars: &PathVars) -> Result<Scene, SceneError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_ron_with(&text, Some(path.to_path_buf()), vars)
+    }
+
+    /// Parses scene text; `path` (if any) is used for errors and relative paths.
+    pub fn from_ron(text: &str, path: Option<PathBuf>) -> Result<Scene, SceneError> {
+        Self::from_ron_with(text, path, &PathVars::default())
+    }
+
+    /// Parses scene text with explicit path variables.
+    pub fn from_ron_with(
+        text: &str,
+        path: Option<PathBuf>,
+        vars: &PathVars,
+    ) -> Result<Scene, SceneError> {
+        let options = ron::Options::default()
+            .with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
+        let mut scene: Scene = options.from_str(text).map_err(|e| SceneError::Syntax {
+            file: display_file(path.as_deref()),
+            line: e.span.start.line,
+            col: e.span.start.col,
+            message: e.code.to_string(),
+            fix: ron_fix(&e.code),
+        })?;
+        scene.source = SceneSource {
+            path,
+            text: text.to_string(),
+        };
+        scene.expand_paths(vars)?;
+        scene.validate_settings()?;
+        Ok(scene)
+    }
+
+    /// A scene built in code from a resolved instance, with default settings.
+    pub fn from_instance(name: impl Into<String>, instance: Instance, policy: PolicySpec) -> Scene {
+        Scene {
+            name: name.into(),
+            seed: 0,
+            map: MapSpec::Grid(instance.map),
+            agents: Some(AgentsSpec::Explicit(
+                instance
+                    .agents
+                    .starts
+                    .iter()
+                    .zip(&instance.agents.goals)
+                    .map(|(s, g)| super::model::AgentSpec {
+                        start: (s.row, s.col),
+                        goal: (g.row, g.col),
+                    })
+                    .collect(),
+            )),
+            fov: 9,
+            observation_boundary: Boundary::Obstacle,
+            policy,
+            rewards: RewardTable::default(),
+            max_steps: 256,
+            robot: Default::default(),
+            cell_size: 1.0,
+            tick_seconds: 1.0,
+            room_height: 2.5,
+            walls: Default::default(),
+            obstacles: Vec::new(),
+            physics: Default::default(),
+            source: SceneSource::default(),
+        }
+    }
+
+    /// An error located at `field` (a path such as `agents[3].start`).
+    pub fn error(
+        &self,
+        field: &str,
+        message: impl Into<String>,
+        fix: impl Into<String>,
+    ) -> SceneError {
+        let (line, col) = if self.source.text.is_empty() {
+            (0, 0)
+        } else {
+            locate(&self.source.text, &parse_path(field))
+        };
+        SceneError::Invalid {
+            file: display_file(self.source.path.as_deref()),
+            line,
+            col,
+            field: field.to_string(),
+            message: message.into(),
+            fix: fix.into(),
+        }
+    }
+
+    /// The folder relative paths in the scene are resolved from.
+    pub fn base_dir(&self) -> PathBuf {
+        self.source
+            .path
+            .as_deref()
+            .and_then(Path::parent)
+            .map(Path::to_path_buf)
+            .unwrap_or_default()
+    }
+
+    /// A path from the scene, resolved relative to the scene file's folder.
+    pub fn resolve_path(&self, p: &str) -> PathBuf {
+        let p = Path::new(p);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base_dir().join(p)
+        }
+    }
+
+    fn expand_paths(&mut self, vars: &PathVars) -> Result<(), SceneError> {
+        let expand = |scene: &Scene, field: &str, value: &str| -> Result<String, SceneError> {
+            expand_vars(value, vars).map_err(|var| {
+                scene.error(
+                    field,
+                    format!("the path uses ${{{var}}} but {var} is not set"),
+                    format!("set {var} in the environment, or write `${{{var}:-default}}`"),
+                )
+            })
+        };
+        let mut map = self.map.clone();
+        match &mut map {
+            MapSpec::File(f) => *f = expand(self, "map", f)?,
+            MapSpec::TestSet { dir, .. } => *dir = expand(self, "map.dir", dir)?,
+            _ => {}
+        }
+        self.map = map;
+        let mut agents = self.agents.clone();
+        if let Some(AgentsSpec::Scen { file, .. }) = &mut agents {
+            *file = expand(self, "agents.file", file)?;
+        }
+        self.agents = agents;
+        Ok(())
+    }
+
+    /// Checks the settings that do not need the map.
+    fn validate_settings(&self) -> Result<(), SceneError> {
+        if self.fov < 3 || self.fov % 2 == 0 {
+            return Err(self.error(
+                "fov",
+                format!(
+                    "the field of view must be an odd number of cells ≥ 3, found {}",
+                    self.fov
+                ),
+                "use 3, 5, 7, 9 or 11",
+            ));
+        }
+        if self.max_steps == 0 {
+            return Err(self.error("max_steps", "max_steps must be at least 1", "use e.g. 256"));
+        }
+        if !(self.cell_size > 0.0 && self.cell_size.is_finite()) {
+            return Err(self.error(
+                "cell_size",
+                format!(
+                    "cell_size must be a positive number of metres, found {}",
+                    self.cell_size
+                ),
+                "use e.g. 1.0",
+            ));
+        }
+        if !(self.tick_seconds > 0.0 && self.tick_seconds.is_finite()) {
+            return Err(self.error(
+                "tick_seconds",
+                format!("tick_seconds must be positive, found {}", self.tick_seconds),
+                "use e.g. 1.0",
+            ));
+        }
+        if !(self.room_height > 0.0) {
+            return Err(self.error(
+                "room_height",
+                "room_height must be positive",
+                "use e.g. 2.5 (metres)",
+            ));
+        }
+        let r = &self.robot;
+        if !(r.radius > 0.0 && r.radius < self.cell_size) {
+            return Err(self.error(
+                "robot.radius",
+                format!(
+                    "the robot radius must be in (0, cell_size = {}) metres, found {}",
+                    self.cell_size, r.radius
+                ),
+                "use e.g. 0.3 for 1 m cells",
+            ));
+        }
+        if !(r.height > 0.0) {
+            return Err(self.error(
+                "robot.height",
+                "the robot height must be positive",
+                "use e.g. 0.5 (metres)",
+            ));
+        }
+        if !(r.max_speed > 0.0) {
+            return Err(self.error(
+                "robot.max_speed",
+                "max_speed must be positive",
+                "use e.g. 2.0 (m/s)",
+            ));
+        }
+        if !(r.max_yaw_rate > 0.0) {
+            return Err(self.error(
+                "robot.max_yaw_rate",
+                "max_yaw_rate must be positive",
+                "use e.g. 6.28 (rad/s)",
+            ));
+        }
+        let needed = crate::motion::tick_seconds_needed(
+            r.model,
+            self.cell_size,
+            r.max_speed,
+            r.max_yaw_rate,
+        );
+        if self.tick_seconds < needed {
+            let what = match r.model {
+                RobotModel::Holonomic => "a move of one cell",
+                RobotModel::DifferentialDrive => "a half turn plus a move of one cell",
+            };
+            return Err(self.error(
+                "tick_seconds",
+                format!("{what} takes {needed:.3} s at max_speed {} m/s and max_yaw_rate {} rad/s, longer than the tick ({} s)", r.max_speed, r.max_yaw_rate, self.tick_seconds),
+                format!("raise tick_seconds to at least {needed:.3} or raise the robot's speeds"),
+            ));
+        }
+        if self.physics.enabled && self.physics.substeps == 0 {
+            return Err(self.error(
+                "physics.substeps",
+                "substeps must be at least 1",
+                "use e.g. 8",
+            ));
+        }
+        if let Some(h) = self.walls.height {
+            if !(h > 0.0) {
+                return Err(self.error(
+                    "walls.height",
+                    "wall height must be positive",
+                    "use e.g. 2.5 (metres)",
+                ));
+            }
+        }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let (height, ok, what) = match o {
+                ObstacleSpec::Box {
+                    min, max, height, ..
+                } => (
+                    *height,
+                    min.0 < max.0 && min.1 < max.1,
+                    "a box needs min < max in x and y",
+                ),
+                ObstacleSpec::Circle { radius, height, .. } => {
+                    (*height, *radius > 0.0, "a circle needs a positive radius")
+                }
+            };
+            if !ok {
+                return Err(self.error(
+                    &format!("obstacles[{i}]"),
+                    what,
+                    "fix the corners or radius (metres)",
+                ));
+            }
+            if !(height > 0.0) {
+                return Err(self.error(
+                    &format!("obstacles[{i}].height"),
+                    "obstacle height must be positive",
+                    "use e.g. 1.0 (metres)",
+                ));
+            }
+        }
+        let rw = &self.rewards;
+        if [
+            rw.step,
+            rw.stay_on_goal,
+            rw.stay_off_goal,
+            rw.collision,
+            rw.finish,
+        ]
+        .iter()
+        .any(|v| !v.is_finite())
+        {
+            return Err(self.error(
+                "rewards",
+                "rewards must be finite numbers",
+                "use numbers such as -0.075",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Resolves the map and agents and validates them: starts and goals inside the map, on
+    /// free cells, distinct, each goal reachable from its start; FOV smaller than the map.
+    pub fn instance(&self) -> Result<Instance, SceneError> {
+        let (map, provided) = self.resolve_map()?;
+        if self.fov >= map.height().min(map.width()) {
+            return Err(self.error(
+                "fov",
+                format!(
+                    "the field of view ({}) must be smaller than the map ({}x{})",
+                    self.fov,
+                    map.height(),
+                    map.width()
+                ),
+                "use a smaller odd fov or a larger map",
+            ));
+        }
+        let agents = match (&self.agents, provided) {
+            (Some(_), Some(_)) => {
+                return Err(self.error("agents", "the test-set map already provides the agents", "remove the `agents` field"));
+            }
+            (None, Some(p)) => p,
+            (None, None) => return Err(self.error("agents", "the scene has no agents", "add `agents: Explicit([...])`, `agents: Random(16)` or `agents: Scen(file: \"…\", count: N)`")),
+            (Some(spec), None) => self.resolve_agents(spec, &map)?,
+        };
+        self.validate_agents(&map, &agents)?;
+        Ok(Instance { map, agents })
+    }
+
+    fn resolve_map(&self) -> Result<(GridMap, Option<AgentPlacement>), SceneError> {
+        match &self.map {
+            MapSpec::Ascii(rows) => {
+                let origin = Origin::Inline(self.source.path.clone().unwrap_or_default());
+                let (line, col) = if self.source.text.is_empty() {
+                    (1, 1)
+                } else {
+                    locate(&self.source.text, &parse_path("map"))
+                };
+                map::parse_ascii_rows(rows, &origin, line, col)
+                    .map(|m| (m, None))
+                    .map_err(SceneError::from)
+            }
+            MapSpec::File(f) => {
+                let path = self.resolve_path(f);
+                match map::read_map(&path) {
+                    Ok(m) => Ok((m, None)),
+                    Err(MapError::Io { source, .. }) => Err(self.error(
+                        "map",
+                        format!("cannot read the map file {}: {source}", path.display()),
+                        "check the path (relative paths start at the scene file's folder)",
+                    )),
+                    Err(e) => Err(e.into()),
+                }
+            }
+            MapSpec::Random {
+                height,
+                width,
+                density,
+            } => {
+                if *height < 2 || *width < 2 {
+                    return Err(self.error(
+                        "map",
+                        "a random map needs at least 2 rows and 2 columns",
+                        "use e.g. height: 40, width: 40",
+                    ));
+                }
+                if !(0.0..1.0).contains(density) {
+                    return Err(self.error(
+                        "map.density",
+                        format!("density must be in [0, 1), found {density}"),
+                        "use e.g. 0.3",
+                    ));
+                }
+                Ok((
+                    map::generate_map(
+                        *height,
+                        *width,
+                        *density,
+                        &mut stream(self.seed, "scene.map", 0),
+                    ),
+                    None,
+                ))
+            }
+            MapSpec::TestSet {
+                dir,
+                size,
+                agents,
+                instance,
+            } => {
+                let dir = self.resolve_path(dir);
+                match TestSetInstance::load(&dir, *size, *agents, *instance) {
+                    Ok(t) => Ok((t.map, Some(t.agents))),
+                    Err(MapError::Io { path, source }) => Err(self.error(
+                        "map",
+                        format!("cannot read the test-set file {}: {source}", path.display()),
+                        "check `dir` (the folder holding 40x40-16a/ and the like), `size`, `agents` and `instance`",
+                    )),
+                    Err(e) => Err(e.into()),
+                }
+            }
+            MapSpec::Grid(m) => Ok((m.clone(), None)),
+        }
+    }
+
+    fn resolve_agents(
+        &self,
+        spec: &AgentsSpec,
+        map: &GridMap,
+    ) -> Result<AgentPlacement, SceneError> {
+        match spec {
+            AgentsSpec::Explicit(list) => {
+                if list.is_empty() {
+                    return Err(self.error(
+                        "agents",
+                        "the agent list is empty",
+                        "list at least one agent: `(start: (r, c), goal: (r, c))`",
+                    ));
+                }
+                Ok(AgentPlacement {
+                    starts: list.iter().map(|a| a.start_cell()).collect(),
+                    goals: list.iter().map(|a| a.goal_cell()).collect(),
+                })
+            }
+            AgentsSpec::Random(n) => {
+                if *n == 0 {
+                    return Err(self.error(
+                        "agents",
+                        "Random(0) places no agents",
+                        "use a positive count",
+                    ));
+                }
+                map::place_agents(map, *n, &mut stream(self.seed, "scene.agents", 0)).ok_or_else(|| {
+                    self.error("agents", format!("the map's connected free areas cannot hold {n} distinct start/goal pairs"), "use fewer agents or a map with fewer obstacles")
+                })
+            }
+            AgentsSpec::Scen { file, count } => {
+                let path = self.resolve_path(file);
+                let entries = match map::read_scen(&path) {
+                    Ok(e) => e,
+                    Err(MapError::Io { source, .. }) => {
+                        return Err(self.error(
+                            "agents.file",
+                            format!("cannot read the scenario file {}: {source}", path.display()),
+                            "check the path (relative paths start at the scene file's folder)",
+                        ));
+                    }
+                    Err(e) => return Err(e.into()),
+                };
+                if entries.len() < *count {
+                    return Err(self.error(
+                        "agents.count",
+                        format!(
+                            "{} lists {} agents, fewer than count = {count}",
+                            path.display(),
+                            entries.len()
+                        ),
+                        "lower count or use a larger .scen file",
+                    ));
+                }
+                let origin = Origin::File(path.clone());
+                for e in &entries[..*count] {
+                    if e.width != map.width() || e.height != map.height() {
+                        return Err(MapError::Syntax {
+                            origin: origin.clone(),
+                            line: e.line,
+                            col: 1,
+                            message: format!(
+                                "the line is for a {}x{} map but the scene's map is {}x{}",
+                                e.width,
+                                e.height,
+                                map.width(),
+                                map.height()
+                            ),
+                            fix: "use the .scen file that belongs to the map".into(),
+                        }
+                        .into());
+                    }
+                }
+                let entries = &entries[..*count];
+                Ok(AgentPlacement {
+                    starts: entries.iter().map(|e| e.start).collect(),
+                    goals: entries.iter().map(|e| e.goal).collect(),
+                })
+            }
+        }
+    }
+
+    fn agent_field(&self, i: usize, what: &str) -> String {
+        match &self.agents {
+            Some(AgentsSpec::Explicit(_)) => format!("agents[{i}].{what}"),
+            Some(AgentsSpec::Scen { .. }) => "agents.file".to_string(),
+            _ => "agents".to_string(),
+        }
+    }
+
+    fn validate_agents(&self, map: &GridMap, agents: &AgentPlacement) -> Result<(), SceneError> {
+        let mut start_of = HashMap::new();
+        let mut goal_of = HashMap::new();
+        let where_ = |i: usize| match &self.agents {
+            Some(AgentsSpec::Scen { .. }) => format!(" (agent {i}, .scen line {})", i + 2),
+            _ => format!(" (agent {i})"),
+        };
+        for (i, (s, g)) in agents.starts.iter().zip(&agents.goals).enumerate() {
+            for (cell, what) in [(s, "start"), (g, "goal")] {
+                if !map.contains(*cell) {
+                    return Err(self.error(
+                        &self.agent_field(i, what),
+                        format!(
+                            "{what} {cell}{} is outside the {}x{} map",
+                            where_(i),
+                            map.height(),
+                            map.width()
+                        ),
+                        "cells are (row, col) with 0 ≤ row < height and 0 ≤ col < width",
+                    ));
+                }
+                if map.is_blocked(*cell) {
+                    return Err(self.error(
+                        &self.agent_field(i, what),
+                        format!("{what} {cell}{} is on an obstacle", where_(i)),
+                        "move it to a free cell ('.')",
+                    ));
+                }
+            }
+            if let Some(j) = start_of.insert(*s, i) {
+                return Err(self.error(
+                    &self.agent_field(i, "start"),
+                    format!("agents {j} and {i} both start on {s}"),
+                    "give every agent its own start cell",
+                ));
+            }
+            if let Some(j) = goal_of.insert(*g, i) {
+                return Err(self.error(
+                    &self.agent_field(i, "goal"),
+                    format!("agents {j} and {i} share the goal {g}"),
+                    "give every agent its own goal cell",
+                ));
+            }
+        }
+        let mut tables: HashMap<Cell, u32> = HashMap::new();
+        for (i, (s, g)) in agents.starts.iter().zip(&agents.goals).enumerate() {
+            let d = *tables
+                .entry(*g)
+                .or_insert_with(|| DistanceTable::compute(map, *g).get(*s));
+            if d == UNREACHABLE {
+                return Err(self.error(
+                    &self.agent_field(i, "goal"),
+                    format!("goal {g}{} cannot be reached from start {s}", where_(i)),
+                    "put start and goal in the same connected free area",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Expands `${VAR}` and `${VAR:-default}`; the error is the name of an unset variable.
+fn expand_vars(s: &str, vars: &PathVars) -> Result<String, String> {
+    let mut out = String::new();
+    let mut rest = s;
+    while let Some(start) = rest.find("${") {
+        out.push_str(&rest[..start]);
+        let after = &rest[start + 2..];
+        let Some(end) = after.find('}') else {
+            out.push_str(&rest[start..]);
+            return Ok(out);
+        };
+        let inner = &after[..end];
+        let (name, default) = match inner.split_once(":-") {
+            Some((n, d)) => (n, Some(d)),
+            None => (inner, None),
+        };
+        match vars.get(name).or(default.map(str::to_string)) {
+            Some(v) => out.push_str(&v),
+            None => return Err(name.to_string()),
+        }
+        rest = &after[end + 1..];
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vars_expand_with_defaults() {
+        let mut v = PathVars::default();
+        v.0.insert("A".into(), "x".into());
+        assert_eq!(expand_vars("${A}/m.map", &v).unwrap(), "x/m.map");
+        assert_eq!(
+            expand_vars("${PANOFLEET_SURELY_UNSET:-d}/m", &v).unwrap(),
+            "d/m"
+        );
+        assert_eq!(
+            expand_vars("${PANOFLEET_SURELY_UNSET}/m", &v).unwrap_err(),
+            "PANOFLEET_SURELY_UNSET"
+        );
+    }
+}

@@ -1,0 +1,531 @@
+//! The `Plugin` trait, policy factories, the `Sim` builder and the `Sim` itself: a world
+//! built from a scene plus the tick schedule, with a small API for deterministic headless
+//! tests (run N ticks or to the end, query agents and metrics, hash the world).
+
+use std::collections::BTreeMap;
+
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::ScheduleConfigs;
+use bevy_ecs::system::ScheduleSystem;
+
+use crate::components::*;
+use crate::distance::DistanceTables;
+use crate::grid::{Action, Cell};
+use crate::resources::*;
+use crate::scene::{Instance, ObstacleSpec, PolicySpec, Scene, SceneError};
+use crate::schedule::{PolicyClockSystems, SimSystems, tick_schedule};
+use crate::sync::{self, GoalDistances, PolicyTiming};
+
+/// Something that could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The scene is wrong.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// A plugin refused to build.
+    #[error("plugin `{plugin}`: {message}")]
+    Plugin {
+        /// Plugin name.
+        plugin: String,
+        /// What went wrong.
+        message: String,
+    },
+    /// The schedule is inconsistent (e.g. two systems with conflicting access and no order).
+    #[error("the tick schedule cannot be built: {0}")]
+    Schedule(String),
+}
+
+/// A unit of functionality: adds systems and resources to a world being built.
+///
+/// A new policy or capability is a plugin; the engine never has to change for it.
+pub trait Plugin: 'static {
+    /// Adds systems (into [`SimSystems`] sets), resources and policy factories.
+    fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError>;
+
+    /// A name for error messages and duplicate detection.
+    fn name(&self) -> &str {
+        std::any::type_name::<Self>()
+    }
+}
+
+/// A set of plugins added together.
+pub trait PluginGroup {
+    /// The plugins, in the order they build.
+    fn plugins(self) -> Vec<Box<dyn Plugin>>;
+}
+
+/// Turns the `policy:` entry of a scene into the plugin that runs that policy.
+pub trait PolicyFactory: Send + Sync + 'static {
+    /// The variant name used in scene files, e.g. `Greedy` (matched case-insensitively, so
+    /// the CLI may write `greedy`).
+    fn name(&self) -> &'static str;
+
+    /// One line describing the policy (for `--help` and error messages).
+    fn summary(&self) -> &'static str;
+
+    /// Whether the policy reads the observation buffer (turns the Sense stage on).
+    fn needs_observations(&self) -> bool {
+        false
+    }
+
+    /// The plugin for these settings. Errors should point at the scene's `policy` field via
+    /// [`Scene::error`].
+    fn plugin(&self, spec: &PolicySpec, scene: &Scene) -> Result<Box<dyn Plugin>, SceneError>;
+}
+
+/// Builds a [`Sim`] from a scene and plugins.
+pub struct SimBuilder {
+    world: World,
+    schedule: Schedule,
+    scene: Scene,
+    instance: Option<Instance>,
+    pending: Vec<Box<dyn Plugin>>,
+    built: Vec<String>,
+    policies: BTreeMap<String, Box<dyn PolicyFactory>>,
+    threads: usize,
+}
+
+impl SimBuilder {
+    /// A builder for `scene`.
+    pub fn new(scene: Scene) -> Self {
+        Self {
+            world: World::new(),
+            schedule: tick_schedule(),
+            scene,
+            instance: None,
+            pending: Vec::new(),
+            built: Vec::new(),
+            policies: BTreeMap::new(),
+            threads: 1,
+        }
+    }
+
+    /// Adds a plugin (built when [`SimBuilder::build`] runs).
+    pub fn add_plugin(mut self, plugin: impl Plugin) -> Self {
+        self.pending.push(Box::new(plugin));
+        self
+    }
+
+    /// Adds a group of plugins.
+    pub fn add_plugins(mut self, group: impl PluginGroup) -> Self {
+        self.pending.extend(group.plugins());
+        self
+    }
+
+    /// Threads for the data-parallel work inside systems (1 = serial). Results do not depend
+    /// on it.
+    pub fn threads(mut self, threads: usize) -> Self {
+        self.threads = threads.max(1);
+        self
+    }
+
+    /// The scene being built.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The resolved map and agents (available while plugins build).
+    pub fn instance(&self) -> &Instance {
+        self.instance
+            .as_ref()
+            .expect("the instance is resolved before plugins build")
+    }
+
+    /// The world being built.
+    pub fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
+
+    /// Adds systems to a stage.
+    pub fn add_systems<M>(
+        &mut self,
+        set: SimSystems,
+        systems: impl IntoScheduleConfigs<ScheduleSystem, M>,
+    ) -> &mut Self {
+        let configs: ScheduleConfigs<ScheduleSystem> = systems.into_configs();
+        self.schedule.add_systems(configs.in_set(set));
+        self
+    }
+
+    /// Inserts a resource.
+    pub fn insert_resource<R: Resource>(&mut self, resource: R) -> &mut Self {
+        self.world.insert_resource(resource);
+        self
+    }
+
+    /// Makes a policy available to scenes.
+    pub fn register_policy(&mut self, factory: impl PolicyFactory) -> &mut Self {
+        self.policies
+            .insert(factory.name().to_ascii_lowercase(), Box::new(factory));
+        self
+    }
+
+    /// Registers a message type (double-buffered, updated at the start of every tick).
+    pub fn add_message<M: bevy_ecs::message::Message>(&mut self) -> &mut Self {
+        bevy_ecs::message::MessageRegistry::register_message::<M>(&mut self.world);
+        self
+    }
+
+    /// Turns the observation builder on.
+    pub fn enable_observations(&mut self) -> &mut Self {
+        if let Some(mut c) = self.world.get_resource_mut::<ObservationConfig>() {
+            c.enabled = true;
+        }
+        self
+    }
+
+    fn build_plugin(&mut self, plugin: Box<dyn Plugin>) -> Result<(), SimError> {
+        let name = plugin.name().to_string();
+        if self.built.contains(&name) {
+            return Err(SimError::Plugin {
+                plugin: name,
+                message: "added twice".into(),
+            });
+        }
+        plugin.build(self)?;
+        self.built.push(name);
+        Ok(())
+    }
+
+    /// Resolves the scene, spawns its entities, builds every plugin and the policy, and
+    /// checks the schedule.
+    pub fn build(mut self) -> Result<Sim, SimError> {
+        let instance = self.scene.instance()?;
+        self.spawn(&instance);
+        self.instance = Some(instance);
+        self.schedule.add_systems(
+            (
+                bevy_ecs::message::message_update_system,
+                sync::rebuild_occupancy_grid,
+                sync::rebuild_agent_index,
+                sync::update_goal_distances,
+            )
+                .chain()
+                .in_set(SimSystems::Sync),
+        );
+        self.schedule
+            .add_systems(sync::start_policy_clock.in_set(PolicyClockSystems::Start));
+        self.schedule
+            .add_systems(sync::stop_policy_clock.in_set(PolicyClockSystems::Stop));
+        for plugin in std::mem::take(&mut self.pending) {
+            self.build_plugin(plugin)?;
+        }
+        let spec = self.scene.policy.clone();
+        let key = spec.name.to_ascii_lowercase();
+        let Some(factory) = self.policies.remove(&key) else {
+            let known: Vec<&str> = self.policies.values().map(|p| p.name()).collect();
+            return Err(self
+                .scene
+                .error(
+                    "policy",
+                    format!("unknown policy `{}`", spec.name),
+                    format!("use one of: {}", known.join(", ")),
+                )
+                .into());
+        };
+        if factory.needs_observations() {
+            self.enable_observations();
+        }
+        let plugin = factory.plugin(&spec, &self.scene)?;
+        self.build_plugin(plugin)?;
+        self.schedule
+            .initialize(&mut self.world)
+            .map_err(|e| SimError::Schedule(format!("{e:?}")))?;
+        // Fill the derived indexes so that the world can be queried before the first tick.
+        let mut sync_schedule = Schedule::default();
+        sync_schedule.add_systems(
+            (
+                sync::rebuild_occupancy_grid,
+                sync::rebuild_agent_index,
+                sync::update_goal_distances,
+            )
+                .chain(),
+        );
+        sync_schedule.run(&mut self.world);
+        Ok(Sim {
+            world: self.world,
+            schedule: self.schedule,
+            policy: factory.name(),
+        })
+    }
+
+    fn spawn(&mut self, instance: &Instance) {
+        let scene = &self.scene;
+        let n = instance.agents.starts.len();
+        let world_cfg = WorldConfig {
+            cell_size: scene.cell_size,
+            rows: instance.map.height(),
+            room_height: scene.room_height,
+        };
+        let wall_height = scene.walls.height.unwrap_or(scene.room_height);
+        let mut obstacles: Vec<Obstacle> = instance
+            .map
+            .blocked()
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| **b)
+            .map(|(i, _)| Obstacle {
+                shape: ObstacleShape::Cell(instance.map.cell(i)),
+                height: wall_height,
+                material: scene.walls.material.clone(),
+            })
+            .collect();
+        for o in &scene.obstacles {
+            obstacles.push(match o {
+                ObstacleSpec::Box {
+                    min,
+                    max,
+                    height,
+                    material,
+                } => Obstacle {
+                    shape: ObstacleShape::Box {
+                        min: glam::Vec2::new(min.0, min.1),
+                        max: glam::Vec2::new(max.0, max.1),
+                    },
+                    height: *height,
+                    material: material.clone(),
+                },
+                ObstacleSpec::Circle {
+                    center,
+                    radius,
+                    height,
+                    material,
+                } => Obstacle {
+                    shape: ObstacleShape::Circle {
+                        center: glam::Vec2::new(center.0, center.1),
+                        radius: *radius,
+                    },
+                    height: *height,
+                    material: material.clone(),
+                },
+            });
+        }
+        let grid = sync::rasterize(
+            instance.map.height(),
+            instance.map.width(),
+            &world_cfg,
+            obstacles.iter(),
+        );
+        let w = &mut self.world;
+        w.insert_resource(OccupancyGrid {
+            map: grid,
+            version: 1,
+        });
+        w.insert_resource(world_cfg);
+        w.insert_resource(EpisodeConfig {
+            max_steps: scene.max_steps,
+            rewards: scene.rewards,
+        });
+        w.insert_resource(EpisodeState::default());
+        w.insert_resource(SimClock {
+            tick_ns: (scene.tick_seconds * 1e9).round() as u64,
+            time_ns: 0,
+        });
+        w.insert_resource(ObservationConfig {
+            fov: scene.fov,
+            boundary: scene.observation_boundary,
+            enabled: false,
+        });
+        w.insert_resource(MotionConfig {
+            model: scene.robot.model,
+            max_speed: scene.robot.max_speed,
+            max_yaw_rate: scene.robot.max_yaw_rate,
+            tick_seconds: scene.tick_seconds,
+        });
+        w.insert_resource(PhysicsConfig {
+            enabled: scene.physics.enabled,
+            substeps: scene.physics.substeps,
+        });
+        w.insert_resource(SeedConfig(scene.seed));
+        w.insert_resource(Parallelism::with_threads(self.threads));
+        w.insert_resource(Actions(vec![Action::Stay; n]));
+        w.insert_resource(StepOutcome::default());
+        w.insert_resource(AgentIndex::default());
+        w.insert_resource(DistanceTables::default());
+        w.insert_resource(GoalDistances::default());
+        w.insert_resource(PolicyTiming::default());
+        w.spawn_batch(obstacles);
+        let body = RobotBody {
+            radius: scene.robot.radius,
+            height: scene.robot.height,
+        };
+        let bundles: Vec<AgentBundle> = (0..n)
+            .map(|i| {
+                let start = instance.agents.starts[i];
+                AgentBundle {
+                    id: AgentId(i as u32),
+                    pos: GridPos(start),
+                    goal: Goal(instance.agents.goals[i]),
+                    fov: Fov(scene.fov),
+                    last_action: LastAction(None),
+                    stats: EpisodeStats {
+                        arrived_at: (start == instance.agents.goals[i]).then_some(0),
+                        ..Default::default()
+                    },
+                    body,
+                    pose: Pose {
+                        position: world_cfg.cell_center(start),
+                        heading: 0.0,
+                    },
+                    velocity: Velocity::default(),
+                    motion: crate::motion::MotionSegment::rest(Pose {
+                        position: world_cfg.cell_center(start),
+                        heading: 0.0,
+                    }),
+                }
+            })
+            .collect();
+        w.spawn_batch(bundles);
+    }
+}
+
+/// One agent's state, as the test kit reports it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AgentSnapshot {
+    /// Stable index.
+    pub id: u32,
+    /// Current cell.
+    pub position: Cell,
+    /// Goal cell.
+    pub goal: Cell,
+    /// Last action.
+    pub last_action: Option<Action>,
+    /// Episode statistics.
+    pub stats: EpisodeStats,
+    /// Continuous pose.
+    pub pose: Pose,
+}
+
+/// A built world and its tick schedule.
+pub struct Sim {
+    world: World,
+    schedule: Schedule,
+    policy: &'static str,
+}
+
+impl Sim {
+    /// Starts building a sim for `scene`.
+    pub fn builder(scene: Scene) -> SimBuilder {
+        SimBuilder::new(scene)
+    }
+
+    /// Runs one tick; returns false (and does nothing) once the episode has ended.
+    pub fn tick(&mut self) -> bool {
+        if self.episode().done {
+            return false;
+        }
+        self.schedule.run(&mut self.world);
+        let mut clock = self.world.resource_mut::<SimClock>();
+        clock.time_ns += clock.tick_ns;
+        true
+    }
+
+    /// Runs up to `n` ticks; returns how many ran.
+    pub fn run(&mut self, n: u32) -> u32 {
+        (0..n).take_while(|_| self.tick()).count() as u32
+    }
+
+    /// Runs until the episode ends; returns the ticks run.
+    pub fn run_to_end(&mut self) -> u32 {
+        let mut n = 0;
+        while self.tick() {
+            n += 1;
+        }
+        n
+    }
+
+    /// The episode's state.
+    pub fn episode(&self) -> EpisodeState {
+        *self.world.resource::<EpisodeState>()
+    }
+
+    /// The scene name of the running policy (e.g. `Greedy`).
+    pub fn policy_name(&self) -> &'static str {
+        self.policy
+    }
+
+    /// A resource.
+    pub fn resource<R: Resource>(&self) -> &R {
+        self.world.resource::<R>()
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The world, mutably (e.g. to move an obstacle between ticks).
+    pub fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
+
+    /// All agents, ordered by id.
+    pub fn agents(&mut self) -> Vec<AgentSnapshot> {
+        let mut q = self
+            .world
+            .query::<(&AgentId, &GridPos, &Goal, &LastAction, &EpisodeStats, &Pose)>();
+        let mut out: Vec<AgentSnapshot> = q
+            .iter(&self.world)
+            .map(|(id, p, g, a, s, pose)| AgentSnapshot {
+                id: id.0,
+                position: p.0,
+                goal: g.0,
+                last_action: a.0,
+                stats: *s,
+                pose: *pose,
+            })
+            .collect();
+        out.sort_by_key(|a| a.id);
+        out
+    }
+
+    /// A 64-bit FNV-1a hash of the simulation state: tick, time, and every agent's cell,
+    /// goal, last action, statistics and continuous pose, in id order. Equal hashes after
+    /// equal ticks mean bit-identical runs.
+    pub fn world_hash(&mut self) -> u64 {
+        let mut h = Fnv::default();
+        let ep = self.episode();
+        h.u64(ep.tick as u64);
+        h.u64(ep.done as u64 | (ep.solved as u64) << 1);
+        h.u64(self.resource::<SimClock>().time_ns);
+        for a in self.agents() {
+            h.u64(a.id as u64);
+            h.i32(a.position.row);
+            h.i32(a.position.col);
+            h.i32(a.goal.row);
+            h.i32(a.goal.col);
+            h.u64(a.last_action.map_or(255, |x| x as u64));
+            h.u64(a.stats.moves as u64);
+            h.u64(a.stats.waits as u64);
+            h.u64(a.stats.grid_collisions as u64);
+            h.u64(a.stats.physical_collisions as u64);
+            h.u64(a.stats.arrived_at.map_or(u64::MAX, |t| t as u64));
+            h.u64(a.stats.reward.to_bits() as u64);
+            h.u64(a.pose.position.x.to_bits() as u64);
+            h.u64(a.pose.position.y.to_bits() as u64);
+            h.u64(a.pose.heading.to_bits() as u64);
+        }
+        h.0
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Fnv(u64);
+
+impl Default for Fnv {
+    fn default() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv {
+    fn u64(&mut self, v: u64) {
+        for b in v.to_le_bytes() {
+            self.0 ^= b as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01B3);
+        }
+    }
+    fn i32(&mut self, v: i32) {
+        self.u64(v as u32 as u64);
+    }
+}

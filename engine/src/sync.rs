@@ -1,0 +1,186 @@
+//! Sync stage: rebuilds the indexes derived from the entities — the occupancy grid from the
+//! obstacles (only when they change), the agent index (every tick) and each agent's goal
+//! distance table (only when its goal or the grid changes).
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use bevy_ecs::prelude::*;
+use glam::Vec2;
+
+use crate::components::{AgentId, Goal, GridPos, Obstacle, ObstacleShape};
+use crate::distance::{DistanceTable, DistanceTables};
+use crate::grid::{Cell, GridMap};
+use crate::resources::{AgentIndex, OccupancyGrid, WorldConfig};
+
+/// Each agent's distance table to its own goal, by agent id.
+#[derive(Resource, Default, Debug, Clone)]
+pub struct GoalDistances {
+    /// Grid version the tables were computed for.
+    pub grid_version: u64,
+    /// Table of each agent.
+    pub tables: Vec<Arc<DistanceTable>>,
+}
+
+/// Wall-clock time of the policy stages (Talk + Decide): the thesis's "network step time".
+#[derive(Resource, Default, Debug, Clone, Copy)]
+pub struct PolicyTiming {
+    started: Option<Instant>,
+    /// Time of the last tick's policy stages.
+    pub last: Duration,
+    /// Sum over the episode.
+    pub total: Duration,
+    /// Ticks timed.
+    pub ticks: u32,
+}
+
+impl PolicyTiming {
+    /// Mean policy time per tick.
+    pub fn mean(&self) -> Duration {
+        if self.ticks == 0 {
+            Duration::ZERO
+        } else {
+            self.total / self.ticks
+        }
+    }
+}
+
+/// Marks every cell an obstacle's footprint overlaps (open overlap: touching is not enough).
+pub fn rasterize_obstacle(map: &mut GridMap, world: &WorldConfig, obstacle: &Obstacle) {
+    let s = world.cell_size;
+    let cells_overlapping = |min: Vec2, max: Vec2| {
+        let c0 = (min.x / s).floor() as i32;
+        let c1 = ((max.x / s).ceil() as i32) - 1;
+        let r0 = world.rows as i32 - (max.y / s).ceil() as i32;
+        let r1 = world.rows as i32 - 1 - (min.y / s).floor() as i32;
+        (r0, r1, c0, c1)
+    };
+    match obstacle.shape {
+        ObstacleShape::Cell(c) => map.set_blocked(c, true),
+        ObstacleShape::Box { min, max } => {
+            let (r0, r1, c0, c1) = cells_overlapping(min, max);
+            for r in r0..=r1 {
+                for c in c0..=c1 {
+                    map.set_blocked(Cell::new(r, c), true);
+                }
+            }
+        }
+        ObstacleShape::Circle { center, radius } => {
+            let (r0, r1, c0, c1) =
+                cells_overlapping(center - Vec2::splat(radius), center + Vec2::splat(radius));
+            for r in r0..=r1 {
+                for c in c0..=c1 {
+                    let cell = Cell::new(r, c);
+                    let lo = Vec2::new(c as f32 * s, (world.rows as i32 - 1 - r) as f32 * s);
+                    let nearest = center.clamp(lo, lo + Vec2::splat(s));
+                    if nearest.distance_squared(center) < radius * radius {
+                        map.set_blocked(cell, true);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Rasterises all obstacles into a `rows × cols` grid.
+pub fn rasterize<'a>(
+    rows: u32,
+    cols: u32,
+    world: &WorldConfig,
+    obstacles: impl IntoIterator<Item = &'a Obstacle>,
+) -> GridMap {
+    let mut map = GridMap::new(rows, cols);
+    for o in obstacles {
+        rasterize_obstacle(&mut map, world, o);
+    }
+    map
+}
+
+/// Rebuilds [`OccupancyGrid`] when obstacles were added, changed or removed.
+pub fn rebuild_occupancy_grid(
+    obstacles: Query<&Obstacle>,
+    changed: Query<(), Changed<Obstacle>>,
+    mut removed: RemovedComponents<Obstacle>,
+    world: Res<WorldConfig>,
+    mut grid: ResMut<OccupancyGrid>,
+) {
+    let any_removed = removed.read().count() > 0;
+    if changed.is_empty() && !any_removed {
+        return;
+    }
+    let map = rasterize(
+        grid.map.height(),
+        grid.map.width(),
+        &world,
+        obstacles.iter(),
+    );
+    if map != grid.map {
+        grid.map = map;
+        grid.version += 1;
+    }
+}
+
+/// Rebuilds [`AgentIndex`] from the agent components.
+pub fn rebuild_agent_index(
+    agents: Query<(Entity, &AgentId, &GridPos, &Goal)>,
+    grid: Res<OccupancyGrid>,
+    mut index: ResMut<AgentIndex>,
+) {
+    let n = agents.iter().len();
+    let index = &mut *index;
+    index.entities.resize(n, Entity::PLACEHOLDER);
+    index.positions.resize(n, Cell::new(0, 0));
+    index.goals.resize(n, Cell::new(0, 0));
+    if index.cell_agent.len() != grid.map.len() {
+        index.cell_agent = vec![AgentIndex::NONE; grid.map.len()];
+    } else {
+        index.cell_agent.fill(AgentIndex::NONE);
+    }
+    for (e, id, pos, goal) in &agents {
+        let i = id.0 as usize;
+        index.entities[i] = e;
+        index.positions[i] = pos.0;
+        index.goals[i] = goal.0;
+        if grid.map.contains(pos.0) {
+            index.cell_agent[grid.map.index(pos.0)] = id.0;
+        }
+    }
+}
+
+/// Keeps each agent's goal distance table current.
+pub fn update_goal_distances(
+    index: Res<AgentIndex>,
+    grid: Res<OccupancyGrid>,
+    mut cache: ResMut<DistanceTables>,
+    mut goal: ResMut<GoalDistances>,
+) {
+    let stale_grid = goal.grid_version != grid.version;
+    let n = index.len();
+    let goal = &mut *goal;
+    goal.tables.truncate(n);
+    for i in 0..n {
+        let want = index.goals[i];
+        if stale_grid || i >= goal.tables.len() || goal.tables[i].goal() != want {
+            let t = cache.get_or_compute(&grid.map, grid.version, want);
+            if i < goal.tables.len() {
+                goal.tables[i] = t;
+            } else {
+                goal.tables.push(t);
+            }
+        }
+    }
+    goal.grid_version = grid.version;
+}
+
+pub(crate) fn start_policy_clock(mut t: ResMut<PolicyTiming>) {
+    t.started = Some(Instant::now());
+}
+
+pub(crate) fn stop_policy_clock(mut t: ResMut<PolicyTiming>) {
+    if let Some(s) = t.started.take() {
+        let d = s.elapsed();
+        t.last = d;
+        t.total += d;
+        t.ticks += 1;
+    }
+}

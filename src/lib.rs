@@ -1,0 +1,89 @@
+//! panofleet: a deterministic, headless, data-oriented ECS simulation engine for fleets of
+//! robots that plan paths together and capture their surroundings.
+//!
+//! This crate is the facade: it re-exports the engine and systems, bundles the default
+//! plugin set, and offers the test kit for deterministic headless scenario tests.
+//!
+//! ```no_run
+//! use panofleet::prelude::*;
+//! let mut sim = panofleet::testkit::load("scenes/quickstart.ron").unwrap();
+//! sim.run_to_end();
+//! let summary = panofleet::testkit::summarize(&mut sim);
+//! assert!(summary.solved);
+//! ```
+
+pub use panofleet_engine as engine;
+pub use panofleet_systems as systems;
+
+/// The names most users need.
+pub mod prelude {
+    pub use panofleet_engine::prelude::*;
+    pub use panofleet_systems::metrics::EpisodeSummary;
+
+    pub use crate::DefaultPlugins;
+}
+
+use panofleet_engine::prelude::*;
+
+/// Registers the built-in policies.
+///
+/// | policy | responsibility |
+/// |---|---|
+/// | `Greedy` | shortest-path step, wait when taken ([`panofleet_greedy`]) |
+pub struct BuiltinPolicies;
+
+impl Plugin for BuiltinPolicies {
+    fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
+        sim.register_policy(panofleet_greedy::GreedyPolicy);
+        Ok(())
+    }
+
+    fn name(&self) -> &str {
+        "BuiltinPolicies"
+    }
+}
+
+/// Everything a scene needs: the core systems and every built-in policy.
+///
+/// | plugin | responsibility |
+/// |---|---|
+/// | [`panofleet_systems::CorePlugins`] | observation, movement, metrics |
+/// | [`BuiltinPolicies`] | the policies scenes can name |
+pub struct DefaultPlugins;
+
+impl PluginGroup for DefaultPlugins {
+    fn plugins(self) -> Vec<Box<dyn Plugin>> {
+        let mut v = panofleet_systems::CorePlugins.plugins();
+        v.push(Box::new(BuiltinPolicies));
+        v
+    }
+}
+
+/// A small API for deterministic headless tests: load a scene, run N ticks or to the end,
+/// query agents and metrics, hash the world.
+pub mod testkit {
+    use std::path::Path;
+
+    use panofleet_engine::prelude::*;
+    pub use panofleet_systems::metrics::summarize;
+
+    use crate::DefaultPlugins;
+
+    /// Builds a sim for a scene file with the default plugins.
+    pub fn load(path: impl AsRef<Path>) -> Result<Sim, SimError> {
+        build(Scene::load(path.as_ref())?, 1)
+    }
+
+    /// Builds a sim from scene text.
+    pub fn from_ron(text: &str) -> Result<Sim, SimError> {
+        build(Scene::from_ron(text, None)?, 1)
+    }
+
+    /// Builds a sim for `scene` with `threads` threads for data-parallel systems.
+    pub fn build(scene: Scene, threads: usize) -> Result<Sim, SimError> {
+        Sim::builder(scene)
+            .add_plugins(DefaultPlugins)
+            .threads(threads)
+            .build()
+    }
+}

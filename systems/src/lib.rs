@@ -1,0 +1,30 @@
+//! panofleet-systems: the built-in systems, one module per concern — observation,
+//! communication bookkeeping, movement (grid rules, continuous motion, physics), rendering,
+//! and metrics.
+
+pub mod communication;
+pub mod metrics;
+pub mod movement;
+pub mod observation;
+pub mod render;
+
+use panofleet_engine::prelude::{Plugin, PluginGroup};
+
+/// The systems every simulation runs.
+///
+/// | plugin | responsibility |
+/// |---|---|
+/// | [`observation::ObservationPlugin`] | observation buffer and neighbour lists (Sense) |
+/// | [`movement::MovementPlugin`] | grid rules, rewards, continuous motion, physical contacts (Move) |
+/// | [`metrics::MetricsPlugin`] | lower bound, communication log, trajectory log (Record) |
+pub struct CorePlugins;
+
+impl PluginGroup for CorePlugins {
+    fn plugins(self) -> Vec<Box<dyn Plugin>> {
+        vec![
+            Box::new(observation::ObservationPlugin),
+            Box::new(movement::MovementPlugin),
+            Box::new(metrics::MetricsPlugin),
+        ]
+    }
+}

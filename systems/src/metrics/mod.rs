@@ -1,0 +1,140 @@
+//! Record stage: per-episode metrics (solved, agents on goal, steps, sum of costs, makespan,
+//! lower bound, communications, collisions, policy time) and the trajectory log.
+
+mod trajectory;
+
+use bevy_ecs::prelude::*;
+use panofleet_engine::prelude::*;
+use serde::Serialize;
+
+pub use trajectory::{TrajectoryLog, TrajectoryStep};
+
+use crate::communication::CommunicationLog;
+
+/// The sum over agents of the shortest-path distance from start to goal (a lower bound on
+/// the sum of costs), computed once at build.
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct SocLowerBound(pub u64);
+
+/// Metrics and the trajectory log.
+///
+/// | system | responsibility |
+/// |---|---|
+/// | `record_trajectory` | append the tick to [`TrajectoryLog`] when one is present |
+#[derive(Default)]
+pub struct MetricsPlugin;
+
+impl Plugin for MetricsPlugin {
+    fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
+        let inst = sim.instance().clone();
+        let lb = inst
+            .agents
+            .starts
+            .iter()
+            .zip(&inst.agents.goals)
+            .map(|(s, g)| DistanceTable::compute(&inst.map, *g).get(*s) as u64)
+            .sum();
+        sim.insert_resource(SocLowerBound(lb));
+        sim.insert_resource(CommunicationLog::default());
+        sim.add_systems(
+            SimSystems::Record,
+            trajectory::record_trajectory.run_if(resource_exists::<TrajectoryLog>),
+        );
+        Ok(())
+    }
+
+    fn name(&self) -> &str {
+        "MetricsPlugin"
+    }
+}
+
+/// The metrics of an episode (so far).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EpisodeSummary {
+    /// All agents on their goals at once.
+    pub solved: bool,
+    /// Number of agents.
+    pub agents: usize,
+    /// Agents on their goals now.
+    pub agents_at_goal: usize,
+    /// Fraction of agents on their goals (the thesis's success rate).
+    pub success_rate: f64,
+    /// Ticks run.
+    pub steps: u32,
+    /// Σ over agents of the tick after which it stayed on its goal (`steps` for agents not
+    /// on their goal).
+    pub sum_of_costs: u64,
+    /// Largest such tick.
+    pub makespan: u32,
+    /// Σ of shortest-path distances.
+    pub soc_lower_bound: u64,
+    /// Request-reply pairs over the episode.
+    pub comm_pairs: u64,
+    /// Moves reverted by the grid rules.
+    pub grid_collisions: u64,
+    /// Body contacts found by the physics check.
+    pub physical_collisions: u64,
+    /// Mean wall time of the policy stages (Talk + Decide) per tick, microseconds.
+    pub step_time_us: f64,
+}
+
+impl EpisodeSummary {
+    /// Sum of costs over its lower bound (1.0 when the bound is 0).
+    pub fn soc_ratio(&self) -> f64 {
+        if self.soc_lower_bound == 0 {
+            1.0
+        } else {
+            self.sum_of_costs as f64 / self.soc_lower_bound as f64
+        }
+    }
+}
+
+/// Computes the summary of the episode in `sim`.
+pub fn summarize(sim: &mut Sim) -> EpisodeSummary {
+    let ep = sim.episode();
+    let agents = sim.agents();
+    let n = agents.len();
+    let mut soc = 0u64;
+    let mut makespan = 0u32;
+    let mut at_goal = 0;
+    let mut grid_collisions = 0u64;
+    let mut physical = 0u64;
+    for a in &agents {
+        let cost = match a.stats.arrived_at {
+            Some(t) => {
+                at_goal += 1;
+                t
+            }
+            None => ep.tick,
+        };
+        soc += cost as u64;
+        makespan = makespan.max(cost);
+        grid_collisions += a.stats.grid_collisions as u64;
+        physical += a.stats.physical_collisions as u64;
+    }
+    let timing = *sim.resource::<PolicyTiming>();
+    EpisodeSummary {
+        solved: ep.solved || (n > 0 && at_goal == n),
+        agents: n,
+        agents_at_goal: at_goal,
+        success_rate: if n == 0 {
+            0.0
+        } else {
+            at_goal as f64 / n as f64
+        },
+        steps: ep.tick,
+        sum_of_costs: soc,
+        makespan,
+        soc_lower_bound: sim
+            .world()
+            .get_resource::<SocLowerBound>()
+            .map_or(0, |b| b.0),
+        comm_pairs: sim
+            .world()
+            .get_resource::<CommunicationLog>()
+            .map_or(0, |c| c.total_pairs),
+        grid_collisions,
+        physical_collisions: physical,
+        step_time_us: timing.mean().as_secs_f64() * 1e6,
+    }
+}

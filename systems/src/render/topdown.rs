@@ -1,0 +1,160 @@
+//! Top-down pictures of the grid: free and blocked cells, each agent's field-of-view window,
+//! goal and body, in one colour per agent (thesis Figure 2.1 style). PNG for one frame, GIF
+//! for an episode.
+
+use std::io::Write;
+
+use image::{Delay, Frame, Rgb, RgbImage, RgbaImage};
+use panofleet_engine::prelude::*;
+
+/// What to draw.
+#[derive(Clone, Copy, Debug)]
+pub struct TopdownStyle {
+    /// Pixels per cell side.
+    pub cell_px: u32,
+    /// Draw each agent's FOV window.
+    pub fov_windows: bool,
+}
+
+impl TopdownStyle {
+    /// A cell size that makes the longer side about `target_px` pixels (at least 3 per cell).
+    pub fn fit(map: &GridMap, target_px: u32) -> Self {
+        let side = map.width().max(map.height()).max(1);
+        Self {
+            cell_px: (target_px / side).clamp(3, 48),
+            fov_windows: true,
+        }
+    }
+}
+
+/// A distinct colour for agent `i` (golden-angle hues).
+pub fn agent_colour(i: usize) -> [u8; 3] {
+    let h = (i as f32 * 137.508) % 360.0;
+    let (s, v) = (0.75f32, 0.9f32);
+    let c = v * s;
+    let x = c * (1.0 - ((h / 60.0) % 2.0 - 1.0).abs());
+    let m = v - c;
+    let (r, g, b) = match (h / 60.0) as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    [
+        ((r + m) * 255.0) as u8,
+        ((g + m) * 255.0) as u8,
+        ((b + m) * 255.0) as u8,
+    ]
+}
+
+fn blend(p: &mut Rgb<u8>, c: [u8; 3], alpha: f32) {
+    for k in 0..3 {
+        p.0[k] = (p.0[k] as f32 * (1.0 - alpha) + c[k] as f32 * alpha).round() as u8;
+    }
+}
+
+/// Draws one frame.
+pub fn draw(
+    map: &GridMap,
+    positions: &[Cell],
+    goals: &[Cell],
+    fov: u32,
+    style: TopdownStyle,
+) -> RgbImage {
+    let s = style.cell_px;
+    let mut img = RgbImage::from_pixel(map.width() * s, map.height() * s, Rgb([250, 250, 250]));
+    for i in 0..map.len() {
+        let c = map.cell(i);
+        let colour = if map.is_blocked(c) {
+            [60, 60, 66]
+        } else {
+            [250, 250, 250]
+        };
+        fill_rect(&mut img, c, s, colour, 1.0, 0);
+    }
+    // Grid lines for readable cells.
+    if s >= 6 {
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            if x % s == 0 || y % s == 0 {
+                blend(p, [180, 180, 185], 0.5);
+            }
+        }
+    }
+    let r = (fov / 2) as i32;
+    if style.fov_windows {
+        for (i, p) in positions.iter().enumerate() {
+            for dr in -r..=r {
+                for dc in -r..=r {
+                    let c = Cell::new(p.row + dr, p.col + dc);
+                    if map.contains(c) {
+                        fill_rect(&mut img, c, s, agent_colour(i), 0.10, 0);
+                    }
+                }
+            }
+        }
+    }
+    for (i, g) in goals.iter().enumerate() {
+        outline_rect(&mut img, *g, s, agent_colour(i), (s / 6).max(1));
+    }
+    for (i, p) in positions.iter().enumerate() {
+        disc(&mut img, *p, s, agent_colour(i));
+    }
+    img
+}
+
+fn fill_rect(img: &mut RgbImage, c: Cell, s: u32, colour: [u8; 3], alpha: f32, inset: u32) {
+    let (x0, y0) = (c.col as u32 * s + inset, c.row as u32 * s + inset);
+    for y in y0..(y0 + s - 2 * inset) {
+        for x in x0..(x0 + s - 2 * inset) {
+            blend(img.get_pixel_mut(x, y), colour, alpha);
+        }
+    }
+}
+
+fn outline_rect(img: &mut RgbImage, c: Cell, s: u32, colour: [u8; 3], width: u32) {
+    let (x0, y0) = (c.col as u32 * s, c.row as u32 * s);
+    for y in y0..y0 + s {
+        for x in x0..x0 + s {
+            if x < x0 + width || x >= x0 + s - width || y < y0 + width || y >= y0 + s - width {
+                img.put_pixel(x, y, Rgb(colour));
+            }
+        }
+    }
+}
+
+fn disc(img: &mut RgbImage, c: Cell, s: u32, colour: [u8; 3]) {
+    let (cx, cy) = (
+        c.col as f32 * s as f32 + s as f32 / 2.0,
+        c.row as f32 * s as f32 + s as f32 / 2.0,
+    );
+    let rad = s as f32 * 0.38;
+    let (x0, y0) = (c.col as u32 * s, c.row as u32 * s);
+    for y in y0..y0 + s {
+        for x in x0..x0 + s {
+            let d = ((x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cy).powi(2)).sqrt();
+            if d <= rad {
+                img.put_pixel(x, y, Rgb(colour));
+            } else if d <= rad + 1.0 {
+                blend(img.get_pixel_mut(x, y), [20, 20, 20], 0.8);
+            }
+        }
+    }
+}
+
+/// Encodes frames as an animated GIF (looping, `delay_ms` per frame).
+pub fn encode_gif(frames: &[RgbImage], delay_ms: u32, out: impl Write) -> image::ImageResult<()> {
+    let mut enc = image::codecs::gif::GifEncoder::new_with_speed(out, 10);
+    enc.set_repeat(image::codecs::gif::Repeat::Infinite)?;
+    for f in frames {
+        let rgba: RgbaImage = image::DynamicImage::ImageRgb8(f.clone()).to_rgba8();
+        enc.encode_frame(Frame::from_parts(
+            rgba,
+            0,
+            0,
+            Delay::from_numer_denom_ms(delay_ms, 1),
+        ))?;
+    }
+    Ok(())
+}

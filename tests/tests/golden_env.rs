@@ -1,0 +1,58 @@
+//! The step semantics reproduce the reference environment bit for bit: positions and rewards
+//! after every step of every trace in shared/golden/env (adding a file adds a case).
+
+use panofleet::prelude::*;
+use panofleet_tests::*;
+
+#[test]
+fn golden_env_traces_reproduce_exactly() {
+    let Some(shared) = shared_dir() else { return };
+    let files = files_with_extension(&shared.join("golden/env"), "json");
+    assert!(!files.is_empty(), "no traces in golden/env");
+    for file in files {
+        let trace = read_json(&file);
+        let steps = trace["steps"].as_array().unwrap();
+        let mut sim = scripted_sim(scene_for_trace(&trace, 3, Boundary::Free), 1);
+        sim.world_mut().resource_mut::<Script>().ticks =
+            steps.iter().map(|s| actions(&s["actions"])).collect();
+        for (t, step) in steps.iter().enumerate() {
+            let before: Vec<Cell> = sim.agents().iter().map(|a| a.position).collect();
+            assert_eq!(
+                before,
+                cells(&step["positions_before"]),
+                "{}: positions before step {t}",
+                file.display()
+            );
+            assert!(
+                sim.tick(),
+                "{}: episode ended early at step {t}",
+                file.display()
+            );
+            let after: Vec<Cell> = sim.agents().iter().map(|a| a.position).collect();
+            assert_eq!(
+                after,
+                cells(&step["positions_after"]),
+                "{}: positions after step {t}",
+                file.display()
+            );
+            let want: Vec<f32> = step["rewards"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|r| r.as_f64().unwrap() as f32)
+                .collect();
+            assert_eq!(
+                sim.resource::<StepOutcome>().rewards,
+                want,
+                "{}: rewards of step {t}",
+                file.display()
+            );
+            assert_eq!(
+                sim.episode().solved,
+                step["done"].as_bool().unwrap(),
+                "{}: done at step {t}",
+                file.display()
+            );
+        }
+    }
+}

@@ -1,0 +1,88 @@
+//! Observations at l = 9 with the reference's outside-map convention equal the `obs` bit
+//! strings of every trace in shared/golden/dcc at every step, and replaying the traces'
+//! actions through the engine reproduces their positions and rewards.
+
+use bevy_ecs::prelude::*;
+use panofleet::prelude::*;
+use panofleet::systems::observation::Observations;
+use panofleet_tests::*;
+
+#[derive(Resource, Default)]
+struct Captured(Vec<Vec<f32>>);
+
+fn capture(obs: Res<Observations>, mut c: ResMut<Captured>) {
+    c.0.push(obs.data.clone());
+}
+
+struct CapturePlugin;
+impl Plugin for CapturePlugin {
+    fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
+        sim.insert_resource(Captured::default());
+        sim.add_systems(SimSystems::Talk, capture);
+        Ok(())
+    }
+}
+
+#[test]
+fn golden_dcc_observations_match_at_every_step() {
+    let Some(shared) = shared_dir() else { return };
+    let files = files_with_extension(&shared.join("golden/dcc"), "json");
+    assert!(!files.is_empty(), "no traces in golden/dcc");
+    for file in files {
+        let trace = read_json(&file);
+        let steps = trace["steps"].as_array().unwrap();
+        for threads in [1, 2] {
+            let scene = scene_for_trace(&trace, 9, Boundary::Free);
+            let mut sim = Sim::builder(scene)
+                .add_plugins(DefaultPlugins)
+                .add_plugin(ScriptedPolicies)
+                .add_plugin(CapturePlugin)
+                .threads(threads)
+                .build()
+                .unwrap();
+            sim.world_mut().resource_mut::<Script>().ticks =
+                steps.iter().map(|s| actions(&s["actions"])).collect();
+            for (t, step) in steps.iter().enumerate() {
+                let pos: Vec<Cell> = sim.agents().iter().map(|a| a.position).collect();
+                assert_eq!(
+                    pos,
+                    cells(&step["positions"]),
+                    "{}: positions at step {t}",
+                    file.display()
+                );
+                sim.tick();
+                let want: Vec<f32> = step["rewards"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|r| r.as_f64().unwrap() as f32)
+                    .collect();
+                assert_eq!(
+                    sim.resource::<StepOutcome>().rewards,
+                    want,
+                    "{}: rewards of step {t}",
+                    file.display()
+                );
+            }
+            let captured = &sim.resource::<Captured>().0;
+            for (t, step) in steps.iter().enumerate() {
+                let got = &captured[t];
+                let per_agent = 6 * 81;
+                for (i, agent) in step["obs"].as_array().unwrap().iter().enumerate() {
+                    for (ch, bits) in agent.as_array().unwrap().iter().enumerate() {
+                        let bits = bits.as_str().unwrap();
+                        for (k, b) in bits.bytes().enumerate() {
+                            let v = got[i * per_agent + ch * 81 + k];
+                            assert_eq!(
+                                v,
+                                (b - b'0') as f32,
+                                "{}: step {t} agent {i} channel {ch} cell {k}",
+                                file.display()
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

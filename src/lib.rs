@@ -12,6 +12,8 @@
 //! assert!(summary.solved);
 //! ```
 
+pub mod cli;
+
 pub use panofleet_engine as engine;
 pub use panofleet_systems as systems;
 

@@ -1,8 +1,6 @@
-//! The `panofleet` command line: run scenes headless (and, as features land, benchmark,
-//! capture and train).
-
-mod cli;
+//! The `panofleet` command line (see `panofleet --help`); the implementation is
+//! `panofleet::cli`.
 
 fn main() -> std::process::ExitCode {
-    cli::main()
+    panofleet::cli::main()
 }

@@ -1,4 +1,5 @@
-//! Argument parsing and dispatch of the `panofleet` subcommands.
+//! The `panofleet` command line: argument parsing and dispatch of the subcommands (one file
+//! each). It lives in the library so that tests can run it in-process via [`run_with_args`].
 
 mod run;
 
@@ -23,7 +24,7 @@ enum Command {
 pub enum CliError {
     /// Building the simulation failed (scene, plugin or schedule).
     #[error("{0}")]
-    Sim(#[from] panofleet::engine::sim::SimError),
+    Sim(#[from] crate::engine::sim::SimError),
     /// An output could not be written.
     #[error("{path}: cannot write: {source}")]
     Write {
@@ -37,16 +38,36 @@ pub enum CliError {
     Usage(String),
 }
 
+/// Runs the command line with the process's arguments; errors are printed, exit code 2.
 pub fn main() -> std::process::ExitCode {
-    let cli = Cli::parse();
-    let result = match cli.command {
-        Command::Run(args) => run::run(args),
-    };
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+    match Cli::try_parse() {
+        Ok(cli) => match dispatch(cli) {
+            Ok(()) => std::process::ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e}");
+                std::process::ExitCode::from(2)
+            }
+        },
         Err(e) => {
-            eprintln!("error: {e}");
-            std::process::ExitCode::from(2)
+            let _ = e.print();
+            std::process::ExitCode::from(if e.use_stderr() { 2 } else { 0 })
         }
+    }
+}
+
+/// Runs the command line with explicit arguments (the first is the program name), as tests
+/// do; argument errors come back as [`CliError::Usage`].
+pub fn run_with_args<I, T>(args: I) -> Result<(), CliError>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let cli = Cli::try_parse_from(args).map_err(|e| CliError::Usage(e.to_string()))?;
+    dispatch(cli)
+}
+
+fn dispatch(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Run(args) => run::run(args),
     }
 }

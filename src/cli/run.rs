@@ -5,10 +5,10 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
-use panofleet::engine::io::write_atomic;
-use panofleet::prelude::*;
-use panofleet::systems::metrics::{TrajectoryLog, summarize};
-use panofleet::systems::render::topdown;
+use crate::engine::io::write_atomic;
+use crate::prelude::*;
+use crate::systems::metrics::{TrajectoryLog, summarize};
+use crate::systems::render::topdown;
 
 use super::CliError;
 
@@ -38,6 +38,7 @@ pub struct RunArgs {
     json: bool,
 }
 
+/// Runs `panofleet run`.
 pub fn run(args: RunArgs) -> Result<(), CliError> {
     let gif = match &args.render {
         Some(p) => match p

@@ -365,14 +365,30 @@ impl Scene {
         match &self.map {
             MapSpec::Ascii(rows) => {
                 let origin = Origin::Inline(self.source.path.clone().unwrap_or_default());
-                let (line, col) = if self.source.text.is_empty() {
-                    (1, 1)
-                } else {
-                    locate(&self.source.text, &parse_path("map"))
-                };
-                map::parse_ascii_rows(rows, &origin, line, col)
+                map::parse_ascii_rows(rows, &origin, 1, 1)
                     .map(|m| (m, None))
-                    .map_err(SceneError::from)
+                    .map_err(|e| match e {
+                        // Positions come back relative to the rows; move them into the scene text.
+                        MapError::Syntax {
+                            origin,
+                            line,
+                            col,
+                            message,
+                            fix,
+                        } if !self.source.text.is_empty() => {
+                            let row = format!("map[{}]", line - 1);
+                            let (l, c) = locate(&self.source.text, &parse_path(&row));
+                            MapError::Syntax {
+                                origin,
+                                line: l,
+                                col: c + col,
+                                message,
+                                fix,
+                            }
+                            .into()
+                        }
+                        e => e.into(),
+                    })
             }
             MapSpec::File(f) => {
                 let path = self.resolve_path(f);
@@ -588,7 +604,9 @@ impl Scene {
     }
 }
 
-/// Expands `${VAR}` and `${VAR:-default}`; the error is the name of an unset variable.
+/// Expands `${VAR}` and `${VAR:-default}`; the error is the name of an unset variable. A
+/// variable's relative value at the start of a path is made absolute from the current
+/// directory; a default stays relative to the scene file.
 fn expand_vars(s: &str, vars: &PathVars) -> Result<String, String> {
     let mut out = String::new();
     let mut rest = s;
@@ -604,9 +622,17 @@ fn expand_vars(s: &str, vars: &PathVars) -> Result<String, String> {
             Some((n, d)) => (n, Some(d)),
             None => (inner, None),
         };
-        match vars.get(name).or(default.map(str::to_string)) {
-            Some(v) => out.push_str(&v),
-            None => return Err(name.to_string()),
+        match (vars.get(name), default) {
+            // A relative path in a variable is a path from the current directory, as in a shell.
+            (Some(v), _) if Path::new(&v).is_relative() && out.is_empty() => {
+                match std::env::current_dir() {
+                    Ok(cwd) => out.push_str(&cwd.join(&v).to_string_lossy()),
+                    Err(_) => out.push_str(&v),
+                }
+            }
+            (Some(v), _) => out.push_str(&v),
+            (None, Some(d)) => out.push_str(d),
+            (None, None) => return Err(name.to_string()),
         }
         rest = &after[end + 1..];
     }
@@ -622,7 +648,10 @@ mod tests {
     fn vars_expand_with_defaults() {
         let mut v = PathVars::default();
         v.0.insert("A".into(), "x".into());
-        assert_eq!(expand_vars("${A}/m.map", &v).unwrap(), "x/m.map");
+        v.0.insert("ABS".into(), "/data".into());
+        assert_eq!(expand_vars("${ABS}/m.map", &v).unwrap(), "/data/m.map");
+        assert_eq!(expand_vars("maps/${A}.map", &v).unwrap(), "maps/x.map");
+        assert!(expand_vars("${A}/m.map", &v).unwrap().ends_with("x/m.map"));
         assert_eq!(
             expand_vars("${PANOFLEET_SURELY_UNSET:-d}/m", &v).unwrap(),
             "d/m"

@@ -101,7 +101,7 @@ pub fn fill_observations(
     obs.fov = fov;
     obs.data.resize(n * per_agent, 0.0);
     // Chunks of agents are independent, so any thread count gives the same buffer.
-    const CHUNK_AGENTS: usize = 64;
+    const CHUNK_AGENTS: usize = 16;
     parallelism.for_each_chunk_mut(&mut obs.data, CHUNK_AGENTS * per_agent, |chunk, out| {
         for (k, agent_out) in out.chunks_mut(per_agent).enumerate() {
             let i = chunk * CHUNK_AGENTS + k;

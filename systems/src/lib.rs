@@ -7,6 +7,7 @@ pub mod metrics;
 pub mod movement;
 pub mod observation;
 pub mod render;
+pub mod validation;
 
 use panofleet_engine::prelude::{Plugin, PluginGroup};
 

@@ -336,10 +336,7 @@ pub fn validate_paths<P: AsRef<[Cell]>>(
         } else {
             report.agents_at_goal += 1;
             // First step from which the agent stays on its goal.
-            let settle = path
-                .iter()
-                .rposition(|c| *c != goal)
-                .map_or(0, |t| t + 1);
+            let settle = path.iter().rposition(|c| *c != goal).map_or(0, |t| t + 1);
             report.sum_of_costs += settle as u64;
         }
         report.sum_of_loss += (1..=last)

@@ -5,6 +5,7 @@
 pub mod components;
 pub mod distance;
 pub mod grid;
+pub mod imu;
 pub mod io;
 pub mod map;
 pub mod motion;

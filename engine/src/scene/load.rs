@@ -110,6 +110,7 @@ impl Scene {
             walls: Default::default(),
             obstacles: Vec::new(),
             physics: Default::default(),
+            imus: Vec::new(),
             source: SceneSource::default(),
         }
     }
@@ -313,6 +314,7 @@ impl Scene {
                 ));
             }
         }
+        crate::imu::validate_imus(self)?;
         let rw = &self.rewards;
         if [
             rw.step,

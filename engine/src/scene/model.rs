@@ -59,6 +59,9 @@ pub struct Scene {
     /// Continuous collision checking of robot bodies.
     #[serde(default)]
     pub physics: PhysicsSpec,
+    /// IMUs mounted on agents (presets with overrides); see docs/imu.md.
+    #[serde(default)]
+    pub imus: Vec<crate::imu::ImuSpec>,
     /// Where the scene came from (set by the loader).
     #[serde(skip)]
     pub source: SceneSource,

@@ -3,6 +3,7 @@
 //! and metrics.
 
 pub mod communication;
+pub mod inference;
 pub mod metrics;
 pub mod movement;
 pub mod observation;

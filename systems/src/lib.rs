@@ -8,6 +8,7 @@ pub mod metrics;
 pub mod movement;
 pub mod observation;
 pub mod render;
+pub mod sensors;
 pub mod validation;
 
 use panofleet_engine::prelude::{Plugin, PluginGroup};
@@ -19,6 +20,7 @@ use panofleet_engine::prelude::{Plugin, PluginGroup};
 /// | [`observation::ObservationPlugin`] | observation buffer and neighbour lists (Sense) |
 /// | [`movement::MovementPlugin`] | grid rules, rewards, continuous motion, physical contacts (Move) |
 /// | [`metrics::MetricsPlugin`] | lower bound, communication log, trajectory log (Record) |
+/// | [`sensors::ImuPlugin`] | the scene's IMUs: gyro, accel, mag along the trajectory, noise, two-stage interpolation (Sense360) |
 pub struct CorePlugins;
 
 impl PluginGroup for CorePlugins {
@@ -26,6 +28,7 @@ impl PluginGroup for CorePlugins {
         vec![
             Box::new(observation::ObservationPlugin),
             Box::new(movement::MovementPlugin),
+            Box::new(sensors::ImuPlugin),
             Box::new(metrics::MetricsPlugin),
         ]
     }

@@ -1,12 +1,18 @@
 //! Record stage: per-episode metrics (solved, agents on goal, steps, sum of costs, makespan,
-//! lower bound, communications, collisions, policy time) and the trajectory log.
+//! lower bound, communications, collisions, policy time), the trajectory log, and summaries
+//! over many episodes with the normalised success rate r' = r / t̄ (thesis eq. 2.6).
 
+mod comparison;
 mod trajectory;
 
 use bevy_ecs::prelude::*;
 use panofleet_engine::prelude::*;
 use serde::Serialize;
 
+pub use comparison::{
+    EpisodeKey, EpisodeRecord, FovStepTimeRatio, GroupKey, GroupSummary, STEP_TIME_FLOOR_US,
+    step_time_ratios_by_fov, summarize_groups,
+};
 pub use trajectory::{TrajectoryLog, TrajectoryStep};
 
 use crate::communication::CommunicationLog;

@@ -32,11 +32,13 @@ use panofleet_engine::prelude::*;
 /// | policy | responsibility |
 /// |---|---|
 /// | `Greedy` | shortest-path step, wait when taken ([`panofleet_greedy`]) |
+/// | `Random` | uniformly random actions, seeded ([`panofleet_random`]) |
 pub struct BuiltinPolicies;
 
 impl Plugin for BuiltinPolicies {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
         sim.register_policy(panofleet_greedy::GreedyPolicy);
+        sim.register_policy(panofleet_random::RandomPolicy);
         Ok(())
     }
 

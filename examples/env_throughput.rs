@@ -1,0 +1,54 @@
+//! Environment throughput: agent-steps per second of the tick (grid rules + observations at
+//! l = 9, random actions, physics off) on one core, the workload of POGEMA's and the
+//! reference DCC environment's published speed figures.
+//!
+//! `cargo run --release --example env_throughput [case]` (case: a row number to run alone)
+
+use std::time::Instant;
+
+use panofleet::prelude::*;
+
+fn scene(size: u32, density: f64, agents: usize, physics: bool) -> Scene {
+    let text = format!(
+        "Scene(seed: 11, map: Random(height: {size}, width: {size}, density: {density}), agents: Random({agents}), \
+         fov: 9, policy: Random(observe: true), max_steps: 1000000, physics: (enabled: {physics}))"
+    );
+    Scene::from_ron(&text, None).expect("valid scene")
+}
+
+fn measure(size: u32, density: f64, agents: usize, physics: bool, ticks: u32) -> f64 {
+    let mut sim = panofleet::testkit::build(scene(size, density, agents, physics), 1).expect("builds");
+    sim.run(20); // warm caches and buffers
+    let t0 = Instant::now();
+    let ran = sim.run(ticks);
+    let secs = t0.elapsed().as_secs_f64();
+    ran as f64 * agents as f64 / secs
+}
+
+fn main() {
+    println!("| agents | map | physics | agent-steps/s | µs per agent-step | × POGEMA (11 µs) | × reference env (26–94 µs) |");
+    println!("|---|---|---|---|---|---|---|");
+    let only: Option<usize> = std::env::args().nth(1).and_then(|a| a.parse().ok());
+    for (case, (agents, size, density, physics, ticks)) in [
+        (64, 40, 0.3, false, 20_000),
+        (1024, 128, 0.2, false, 2_000),
+        (64, 40, 0.3, true, 2_000),
+        (1024, 128, 0.2, true, 200),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        if only.is_some_and(|o| o != case) {
+            continue;
+        }
+        let rate = measure(size, density, agents, physics, ticks);
+        let us = 1e6 / rate;
+        println!(
+            "| {agents} | {size}×{size}, {density} | {} | {rate:.3e} | {us:.3} | {:.0}× | {:.0}–{:.0}× |",
+            if physics { "on (8 sub-steps)" } else { "off" },
+            11.0 / us,
+            26.0 / us,
+            94.0 / us
+        );
+    }
+}

@@ -18,6 +18,7 @@ pub struct DistanceTable {
     width: u32,
     height: u32,
     distance: Vec<u32>,
+    closer: Vec<u8>,
 }
 
 impl DistanceTable {
@@ -58,12 +59,21 @@ impl DistanceTable {
                 }
             }
         }
+        let closer = closer_moves(map, &distance);
         Self {
             goal,
             width: map.width(),
             height: map.height(),
             distance,
+            closer,
         }
+    }
+
+    /// Per cell, a bit mask of the moves that lower the distance to the goal: bit k is set
+    /// when the move with action index k (0 up, 1 down, 2 left, 3 right) leads to a cell with
+    /// a smaller distance (the DHC/DCC heuristic channels). 0 on blocked cells.
+    pub fn closer_moves(&self) -> &[u8] {
+        &self.closer
     }
 
     /// The goal this table measures distance to.
@@ -95,6 +105,37 @@ impl DistanceTable {
     pub fn as_slice(&self) -> &[u32] {
         &self.distance
     }
+}
+
+fn closer_moves(map: &GridMap, distance: &[u32]) -> Vec<u8> {
+    let w = map.width() as usize;
+    let h = map.height() as usize;
+    let blocked = map.blocked();
+    let mut out = vec![0u8; distance.len()];
+    for r in 0..h {
+        for c in 0..w {
+            let i = r * w + c;
+            if blocked[i] {
+                continue;
+            }
+            let d = distance[i];
+            let mut m = 0u8;
+            if r > 0 && distance[i - w] < d {
+                m |= 1;
+            }
+            if r + 1 < h && distance[i + w] < d {
+                m |= 2;
+            }
+            if c > 0 && distance[i - 1] < d {
+                m |= 4;
+            }
+            if c + 1 < w && distance[i + 1] < d {
+                m |= 8;
+            }
+            out[i] = m;
+        }
+    }
+    out
 }
 
 /// Cache of distance tables keyed by goal cell, valid for one version of the occupancy grid.

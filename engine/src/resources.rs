@@ -280,6 +280,30 @@ impl Parallelism {
         }
     }
 
+    /// Like [`Parallelism::for_each_chunk_mut`] over two buffers chunked in step: calls
+    /// `f(i, a_chunk, b_chunk)` with the i-th chunks of `a` (length `a_len`) and `b`
+    /// (length `b_len`).
+    pub fn for_each_chunk_pair_mut<A: Send, B: Send>(
+        &self,
+        a: &mut [A],
+        a_len: usize,
+        b: &mut [B],
+        b_len: usize,
+        f: impl Fn(usize, &mut [A], &mut [B]) + Sync,
+    ) {
+        use rayon::prelude::*;
+        let (a_len, b_len) = (a_len.max(1), b_len.max(1));
+        match &self.pool {
+            Some(pool) if a.len() > a_len => pool.install(|| {
+                a.par_chunks_mut(a_len)
+                    .zip(b.par_chunks_mut(b_len))
+                    .enumerate()
+                    .for_each(|(i, (x, y))| f(i, x, y))
+            }),
+            _ => a.chunks_mut(a_len).zip(b.chunks_mut(b_len)).enumerate().for_each(|(i, (x, y))| f(i, x, y)),
+        }
+    }
+
     /// Runs `f` inside the pool (so nested rayon calls use it), or directly when serial.
     pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
         match &self.pool {

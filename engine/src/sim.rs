@@ -193,6 +193,8 @@ impl SimBuilder {
         let instance = self.scene.instance()?;
         self.spawn(&instance);
         self.instance = Some(instance);
+        // Fill the derived indexes so that plugins can read them while they build.
+        Self::sync_indexes(&mut self.world);
         self.schedule.add_systems(
             (
                 bevy_ecs::message::message_update_system,
@@ -231,22 +233,22 @@ impl SimBuilder {
         self.schedule
             .initialize(&mut self.world)
             .map_err(|e| SimError::Schedule(format!("{e:?}")))?;
-        // Fill the derived indexes so that the world can be queried before the first tick.
-        let mut sync_schedule = Schedule::default();
-        sync_schedule.add_systems(
-            (
-                sync::rebuild_occupancy_grid,
-                sync::rebuild_agent_index,
-                sync::update_goal_distances,
-            )
-                .chain(),
-        );
-        sync_schedule.run(&mut self.world);
+        // Plugins may have changed the world while building.
+        Self::sync_indexes(&mut self.world);
         Ok(Sim {
             world: self.world,
             schedule: self.schedule,
             policy: factory.name(),
         })
+    }
+
+    fn sync_indexes(world: &mut World) {
+        let mut sync_schedule = Schedule::default();
+        sync_schedule.add_systems(
+            (sync::rebuild_occupancy_grid, sync::rebuild_agent_index, sync::update_goal_distances)
+                .chain(),
+        );
+        sync_schedule.run(world);
     }
 
     fn spawn(&mut self, instance: &Instance) {

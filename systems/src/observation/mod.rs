@@ -98,39 +98,51 @@ pub fn fill_observations(
     let n = index.len();
     let l = fov as usize;
     let per_agent = CHANNELS * l * l;
+    let slots = l * l - 1;
     obs.fov = fov;
     obs.data.resize(n * per_agent, 0.0);
-    // Chunks of agents are independent, so any thread count gives the same buffer.
+    // Per-agent neighbour slots: the count, then up to l² − 1 ids, written in parallel.
+    let mut scratch = std::mem::take(&mut obs.neighbours);
+    scratch.resize(n * (slots + 1), 0);
+    // Chunks of agents are independent, so any thread count gives the same buffers.
     const CHUNK_AGENTS: usize = 16;
-    parallelism.for_each_chunk_mut(&mut obs.data, CHUNK_AGENTS * per_agent, |chunk, out| {
-        for (k, agent_out) in out.chunks_mut(per_agent).enumerate() {
-            let i = chunk * CHUNK_AGENTS + k;
-            write_agent(i, l, boundary, map, index, &tables[i], agent_out);
-        }
-    });
-    obs.offsets.clear();
-    obs.neighbours.clear();
-    obs.offsets.push(0);
-    let r = (l / 2) as i32;
-    let w = map.width() as i32;
-    let h = map.height() as i32;
-    for i in 0..n {
-        let p = index.positions[i];
-        let start = obs.neighbours.len();
-        for row in (p.row - r).max(0)..=(p.row + r).min(h - 1) {
-            let base = (row * w) as usize;
-            for col in (p.col - r).max(0)..=(p.col + r).min(w - 1) {
-                let a = index.cell_agent[base + col as usize];
-                if a != AgentIndex::NONE && a as usize != i {
-                    obs.neighbours.push(a);
-                }
+    parallelism.for_each_chunk_pair_mut(
+        &mut obs.data,
+        CHUNK_AGENTS * per_agent,
+        &mut scratch,
+        CHUNK_AGENTS * (slots + 1),
+        |chunk, out, neighbours| {
+            for (k, (agent_out, slot)) in out.chunks_mut(per_agent).zip(neighbours.chunks_mut(slots + 1)).enumerate() {
+                let i = chunk * CHUNK_AGENTS + k;
+                write_agent(i, l, boundary, map, index, &tables[i], agent_out, slot);
             }
-        }
-        obs.neighbours[start..].sort_unstable();
-        obs.offsets.push(obs.neighbours.len() as u32);
+        },
+    );
+    obs.offsets.clear();
+    obs.offsets.push(0);
+    let mut compact = 0usize;
+    for i in 0..n {
+        let base = i * (slots + 1);
+        let count = scratch[base] as usize;
+        scratch.copy_within(base + 1..base + 1 + count, compact);
+        scratch[compact..compact + count].sort_unstable();
+        compact += count;
+        obs.offsets.push(compact as u32);
     }
+    scratch.truncate(compact);
+    obs.neighbours = scratch;
 }
 
+thread_local! {
+    /// Per-thread gather planes (agents, blocked, closer moves), reused across agents and ticks.
+    static WINDOW_SCRATCH: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Writes agent `i`'s six channels and its neighbour slot (count, then ids in scan order).
+/// The window is first gathered row by row into small byte planes (rows clipped to the map
+/// once, outside cells set to the boundary's values), then widened to f32 channel by channel
+/// in long loops that vectorise.
+#[allow(clippy::too_many_arguments)]
 #[inline]
 fn write_agent(
     i: usize,
@@ -140,77 +152,107 @@ fn write_agent(
     index: &AgentIndex,
     table: &DistanceTable,
     out: &mut [f32],
+    neighbours: &mut [u32],
 ) {
     let ll = l * l;
+    WINDOW_SCRATCH.with_borrow_mut(|scratch| {
+        if scratch.len() < 3 * ll {
+            scratch.resize(3 * ll, 0);
+        }
+        let (agents, rest) = scratch.split_at_mut(ll);
+        let (blocked, rest) = rest.split_at_mut(ll);
+        let closer = &mut rest[..ll];
+        gather_window(i, l, boundary, map, index, table, agents, blocked, closer, neighbours);
+        widen_channels(ll, agents, blocked, closer, out);
+    });
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn gather_window(
+    i: usize,
+    l: usize,
+    boundary: Boundary,
+    map: &GridMap,
+    index: &AgentIndex,
+    table: &DistanceTable,
+    agents: &mut [u8],
+    blocked: &mut [u8],
+    closer: &mut [u8],
+    neighbours: &mut [u32],
+) {
     let r = (l / 2) as i32;
     let p = index.positions[i];
     let w = map.width() as i32;
     let h = map.height() as i32;
-    let blocked = map.blocked();
-    let dist = table.as_slice();
-    let outside_obstacle = if boundary == Boundary::Obstacle {
-        1.0
-    } else {
-        0.0
-    };
-    // Interior windows (window plus a one-cell margin inside the map) skip bounds checks.
-    let interior = p.row - r >= 1 && p.col - r >= 1 && p.row + r < h - 1 && p.col + r < w - 1;
+    let map_blocked = map.blocked();
+    let map_closer = table.closer_moves();
+    let cell_agent = &index.cell_agent;
+    let outside = (boundary == Boundary::Obstacle) as u8;
+    let col0 = p.col - r;
+    // Window columns inside the map: [lo, hi).
+    let lo = (-col0).clamp(0, l as i32) as usize;
+    let hi = ((w - col0).clamp(0, l as i32) as usize).max(lo);
+    let mut found = 0usize;
+    for wr in 0..l {
+        let row = p.row - r + wr as i32;
+        let k0 = wr * l;
+        let (in_lo, in_hi) = if row >= 0 && row < h { (lo, hi) } else { (l, l) };
+        for k in (k0..k0 + in_lo).chain(k0 + in_hi..k0 + l) {
+            agents[k] = 0;
+            blocked[k] = outside;
+            closer[k] = 0;
+        }
+        if in_lo >= in_hi {
+            continue;
+        }
+        let start = (row * w + col0 + in_lo as i32) as usize;
+        let len = in_hi - in_lo;
+        let (ka, kb) = (k0 + in_lo, k0 + in_hi);
+        // One loop over the three planes (separate short copies would become memcpy calls).
+        for ((((oa, ob), oc), a), (b, c)) in agents[ka..kb]
+            .iter_mut()
+            .zip(blocked[ka..kb].iter_mut())
+            .zip(closer[ka..kb].iter_mut())
+            .zip(&cell_agent[start..start + len])
+            .zip(map_blocked[start..start + len].iter().zip(&map_closer[start..start + len]))
+        {
+            let other = *a != AgentIndex::NONE && *a as usize != i;
+            *oa = other as u8;
+            *ob = *b as u8;
+            *oc = *c;
+            if other {
+                found += 1;
+                neighbours[found] = *a;
+            }
+        }
+    }
+    neighbours[0] = found as u32;
+}
+
+#[inline]
+fn widen_channels(ll: usize, agents: &[u8], blocked: &[u8], closer: &[u8], out: &mut [f32]) {
     let (ch_agents, rest) = out.split_at_mut(ll);
     let (ch_obst, rest) = rest.split_at_mut(ll);
     let (ch_up, rest) = rest.split_at_mut(ll);
     let (ch_down, rest) = rest.split_at_mut(ll);
     let (ch_left, ch_right) = rest.split_at_mut(ll);
-    let wu = w as usize;
-    for wr in 0..l {
-        let row = p.row - r + wr as i32;
-        for wc in 0..l {
-            let col = p.col - r + wc as i32;
-            let k = wr * l + wc;
-            let inside = interior || (row >= 0 && col >= 0 && row < h && col < w);
-            if !inside {
-                ch_agents[k] = 0.0;
-                ch_obst[k] = outside_obstacle;
-                ch_up[k] = 0.0;
-                ch_down[k] = 0.0;
-                ch_left[k] = 0.0;
-                ch_right[k] = 0.0;
-                continue;
-            }
-            let c = row as usize * wu + col as usize;
-            let a = index.cell_agent[c];
-            ch_agents[k] = (a != AgentIndex::NONE && a as usize != i) as u8 as f32;
-            let b = blocked[c];
-            ch_obst[k] = b as u8 as f32;
-            if b {
-                ch_up[k] = 0.0;
-                ch_down[k] = 0.0;
-                ch_left[k] = 0.0;
-                ch_right[k] = 0.0;
-                continue;
-            }
-            let d = dist[c];
-            let (up, down, left, right) = if interior {
-                (dist[c - wu], dist[c + wu], dist[c - 1], dist[c + 1])
-            } else {
-                (
-                    if row > 0 { dist[c - wu] } else { UNREACHABLE },
-                    if row + 1 < h {
-                        dist[c + wu]
-                    } else {
-                        UNREACHABLE
-                    },
-                    if col > 0 { dist[c - 1] } else { UNREACHABLE },
-                    if col + 1 < w {
-                        dist[c + 1]
-                    } else {
-                        UNREACHABLE
-                    },
-                )
-            };
-            ch_up[k] = (up < d) as u8 as f32;
-            ch_down[k] = (down < d) as u8 as f32;
-            ch_left[k] = (left < d) as u8 as f32;
-            ch_right[k] = (right < d) as u8 as f32;
-        }
+    for (o, v) in ch_agents.iter_mut().zip(agents) {
+        *o = *v as f32;
+    }
+    for (o, v) in ch_obst.iter_mut().zip(blocked) {
+        *o = *v as f32;
+    }
+    for (o, v) in ch_up.iter_mut().zip(closer) {
+        *o = (*v & 1) as f32;
+    }
+    for (o, v) in ch_down.iter_mut().zip(closer) {
+        *o = ((*v >> 1) & 1) as f32;
+    }
+    for (o, v) in ch_left.iter_mut().zip(closer) {
+        *o = ((*v >> 2) & 1) as f32;
+    }
+    for (o, v) in ch_right.iter_mut().zip(closer) {
+        *o = ((*v >> 3) & 1) as f32;
     }
 }

@@ -16,6 +16,7 @@ pub mod cli;
 
 pub use panofleet_engine as engine;
 pub use panofleet_systems as systems;
+pub use panofleet_dcc as dcc;
 
 /// The names most users need.
 pub mod prelude {
@@ -32,12 +33,14 @@ use panofleet_engine::prelude::*;
 /// | policy | responsibility |
 /// |---|---|
 /// | `Greedy` | shortest-path step, wait when taken ([`panofleet_greedy`]) |
+/// | `Dcc` | Q-network with decision causal communication ([`panofleet_dcc`]) |
 /// | `Random` | uniformly random actions, seeded ([`panofleet_random`]) |
 pub struct BuiltinPolicies;
 
 impl Plugin for BuiltinPolicies {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
         sim.register_policy(panofleet_greedy::GreedyPolicy);
+        sim.register_policy(panofleet_dcc::DccPolicy);
         sim.register_policy(panofleet_random::RandomPolicy);
         Ok(())
     }

@@ -12,6 +12,7 @@
 //! | [`gru`] | GRUCell |
 //! | [`attention`] | multi-head attention of each receiver over its senders |
 //! | [`activation`] | LeakyReLU, sigmoid, argmax |
+//! | [`scratch`] | per-thread reusable buffers for chunked work |
 
 pub mod activation;
 pub mod attention;
@@ -20,6 +21,7 @@ pub mod gru;
 pub mod linear;
 pub mod matmul;
 pub mod norm;
+pub mod scratch;
 pub mod stack;
 
 pub use activation::{Activation, argmax, sigmoid};
@@ -28,6 +30,7 @@ pub use conv::Conv2d;
 pub use gru::GruCell;
 pub use linear::Linear;
 pub use norm::LayerNorm;
+pub use scratch::with_scratch;
 pub use stack::ConvStack;
 
 /// A layer that cannot be built from the tensors given.

@@ -1,0 +1,24 @@
+//! The DCC policy (thesis ch. 2; Ma et al., "Learning Selective Communication for Multi-Agent
+//! Path Finding", DCC): a Q-network whose agents request messages only from the neighbours
+//! that change their decision (the decision causal unit, eq. 2.1), request-reply attention
+//! communication (eqs. 2.2–2.3) and a dueling head (eq. 2.4); safetensors weights in PyTorch
+//! state_dict names; batched CPU inference in the Talk and Decide stages.
+//!
+//! | module | what |
+//! |---|---|
+//! | [`architecture`] | layer sizes for any odd field of view, tensor names and shapes |
+//! | [`weights`] | loading (with located errors), seeded random initialisation, saving |
+//! | [`network`] | the batched forward pass: counterfactual copies, communication, Q-values |
+//! | [`policy`] | the `Dcc(...)` scene policy, the plugin, its components and systems |
+
+pub mod architecture;
+pub mod network;
+pub mod policy;
+pub mod weights;
+
+pub use architecture::DccArchitecture;
+pub use network::{DccBuffers, DccNetwork, StepInput};
+pub use policy::{
+    DccPlugin, DccPolicy, DccRuntime, DccSettings, HiddenState, default_weights_path,
+};
+pub use weights::{DccWeights, WeightsError};

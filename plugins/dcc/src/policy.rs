@@ -1,0 +1,312 @@
+//! The `Dcc(...)` scene policy: settings, the plugin, the agents' GRU hidden state component,
+//! and the two systems — Talk runs the decision causal unit and the message rounds, Decide
+//! takes the greedy (or ε-greedy, seeded) action from the Q-values.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
+
+use bevy_ecs::prelude::*;
+use panofleet_engine::prelude::*;
+use panofleet_engine::rng::{StreamRng, stream};
+use panofleet_systems::communication::{CommunicationLog, CommunicationScope};
+use panofleet_systems::observation::Observations;
+use rand::RngExt;
+use serde::Deserialize;
+
+use crate::architecture::{ACTIONS, HIDDEN};
+use crate::network::{DccBuffers, DccNetwork, StepInput};
+use crate::weights::{DccWeights, WeightsError};
+
+/// Settings as written in a scene: `Dcc()`, `Dcc(weights: "w.safetensors", fov: 9)`,
+/// `Dcc(communication: Broadcast)`, `Dcc(epsilon: 0.1)`.
+#[derive(Deserialize, Debug, Clone, PartialEq, Default)]
+#[serde(rename = "Dcc", deny_unknown_fields)]
+pub struct DccSettings {
+    /// Safetensors file (relative to the scene file's folder); default: the shipped
+    /// `plugins/dcc/weights/fov{l}.safetensors`.
+    #[serde(default, deserialize_with = "present")]
+    pub weights: Option<String>,
+    /// Window side the weights are for; must equal the scene's `fov` (default: the scene's).
+    #[serde(default, deserialize_with = "present")]
+    pub fov: Option<u32>,
+    /// Whom agents request from: `Causal` (the decision causal unit, default) or `Broadcast`
+    /// (DHC-style: the up-to-3 nearest agents in view).
+    #[serde(default)]
+    pub communication: CommunicationScope,
+    /// Probability of a uniformly random action instead of the greedy one (exploration in
+    /// training; default 0), drawn from the seeded stream `"dcc.explore"` of each agent.
+    #[serde(default)]
+    pub epsilon: f32,
+}
+
+/// A field that is written is `Some` (scenes write `fov: 9`, not `fov: Some(9)`).
+fn present<'de, D: serde::Deserializer<'de>, T: Deserialize<'de>>(
+    d: D,
+) -> Result<Option<T>, D::Error> {
+    T::deserialize(d).map(Some)
+}
+
+/// The shipped weights for window side `fov`: `plugins/dcc/weights/fov{fov}.safetensors`
+/// relative to the working directory when it exists there, else in this crate's folder.
+pub fn default_weights_path(fov: u32) -> PathBuf {
+    let relative = Path::new("plugins/dcc/weights").join(format!("fov{fov}.safetensors"));
+    if relative.exists() {
+        return relative;
+    }
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("weights")
+        .join(format!("fov{fov}.safetensors"));
+    if shipped.exists() { shipped } else { relative }
+}
+
+/// Networks already built, by file (path, length, modification time) and fov, so that many
+/// episodes with the same weights load them once.
+fn load_network(path: &Path, fov: u32) -> Result<Arc<DccNetwork>, WeightsError> {
+    type Key = (PathBuf, u64, Option<std::time::SystemTime>, u32);
+    static CACHE: OnceLock<Mutex<Vec<(Key, Arc<DccNetwork>)>>> = OnceLock::new();
+    let meta = std::fs::metadata(path).ok();
+    let key: Key = (
+        path.to_path_buf(),
+        meta.as_ref().map_or(0, |m| m.len()),
+        meta.as_ref().and_then(|m| m.modified().ok()),
+        fov,
+    );
+    let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
+    if let Some((_, net)) = cache.lock().unwrap().iter().find(|(k, _)| *k == key) {
+        return Ok(net.clone());
+    }
+    let weights = DccWeights::load(path, fov)?;
+    let net = Arc::new(DccNetwork::new(&weights).expect("checked weights build the network"));
+    let mut c = cache.lock().unwrap();
+    if c.len() >= 8 {
+        c.remove(0);
+    }
+    c.push((key, net.clone()));
+    Ok(net)
+}
+
+/// Registers `Dcc` for scene files.
+pub struct DccPolicy;
+
+impl PolicyFactory for DccPolicy {
+    fn name(&self) -> &'static str {
+        "Dcc"
+    }
+
+    fn summary(&self) -> &'static str {
+        "learned Q-network with decision causal communication (DCC, thesis ch. 2)"
+    }
+
+    fn needs_observations(&self) -> bool {
+        true
+    }
+
+    fn plugin(&self, spec: &PolicySpec, scene: &Scene) -> Result<Box<dyn Plugin>, SceneError> {
+        let settings: DccSettings = spec.settings().map_err(|e| {
+            scene.error(
+                "policy",
+                format!("bad Dcc settings: {}", e.code),
+                "write e.g. `Dcc()`, `Dcc(weights: \"fov9.safetensors\", fov: 9)` or `Dcc(communication: Broadcast)`",
+            )
+        })?;
+        let fov = settings.fov.unwrap_or(scene.fov);
+        if fov != scene.fov {
+            return Err(scene.error(
+                "policy",
+                format!("Dcc(fov: {fov}) but the scene's fov is {}", scene.fov),
+                format!(
+                    "set the scene's `fov: {fov}`, or drop `fov` from Dcc(...) to use the scene's"
+                ),
+            ));
+        }
+        if !(0.0..=1.0).contains(&settings.epsilon) {
+            return Err(scene.error(
+                "policy",
+                format!("Dcc(epsilon: {}) is not a probability", settings.epsilon),
+                "use a value between 0 and 1",
+            ));
+        }
+        let path = match &settings.weights {
+            Some(w) => scene.resolve_path(w),
+            None => default_weights_path(fov),
+        };
+        let network = load_network(&path, fov).map_err(|e| {
+            let fix = match (&e, &settings.weights) {
+                (WeightsError::Read { .. }, None) => format!(
+                    "no weights are shipped for fov {fov} yet: train them (`panofleet train`, docs/dcc.md), \
+                     write `Dcc(weights: \"path/to/fov{fov}.safetensors\")`, or for a smoke test create random ones with \
+                     `cargo run -p panofleet-dcc --example init_weights -- --fov {fov} --out plugins/dcc/weights/fov{fov}.safetensors`"
+                ),
+                _ => "see docs/dcc.md for the weight format".to_string(),
+            };
+            scene.error("policy", e.to_string(), fix)
+        })?;
+        Ok(Box::new(DccPlugin {
+            network,
+            scope: settings.communication,
+            epsilon: settings.epsilon,
+        }))
+    }
+}
+
+/// An agent's GRU hidden state (256 floats), carried from tick to tick; zero at episode start.
+#[derive(Component, Clone, Debug, PartialEq)]
+pub struct HiddenState(pub Vec<f32>);
+
+impl Default for HiddenState {
+    fn default() -> Self {
+        Self(vec![0.0; HIDDEN])
+    }
+}
+
+/// Adds the DCC systems.
+///
+/// | system | responsibility |
+/// |---|---|
+/// | `run_decision_causal_unit` | encoder + GRU over agents and counterfactual copies, request pairs, message rounds (Talk) |
+/// | `choose_dcc_actions` | Q-values → greedy / ε-greedy action, hidden state back to the agents (Decide) |
+pub struct DccPlugin {
+    /// The network.
+    pub network: Arc<DccNetwork>,
+    /// Whom agents request from.
+    pub scope: CommunicationScope,
+    /// Exploration probability.
+    pub epsilon: f32,
+}
+
+/// The policy's state between Talk and Decide, and its outputs of the last tick.
+#[derive(Resource)]
+pub struct DccRuntime {
+    network: Arc<DccNetwork>,
+    scope: CommunicationScope,
+    epsilon: f32,
+    explore: Vec<StreamRng>,
+    hidden_in: Vec<f32>,
+    last_actions: Vec<Option<Action>>,
+    buffers: DccBuffers,
+}
+
+impl DccRuntime {
+    /// The network.
+    pub fn network(&self) -> &DccNetwork {
+        &self.network
+    }
+
+    /// `[agents × 5]` Q-values of the last tick (action order 0 up, 1 down, 2 left, 3 right, 4 stay).
+    pub fn q_values(&self) -> &[f32] {
+        &self.buffers.q
+    }
+
+    /// The request pairs (i, j) of the last tick.
+    pub fn pairs(&self) -> &[(u32, u32)] {
+        &self.buffers.pairs
+    }
+
+    /// Observations encoded in the last tick (agents plus counterfactual copies).
+    pub fn samples(&self) -> usize {
+        self.buffers.samples()
+    }
+}
+
+impl Plugin for DccPlugin {
+    fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
+        let seed = sim.scene().seed;
+        let n = sim.instance().agents.starts.len();
+        let world = sim.world_mut();
+        if world.get_resource::<CommunicationLog>().is_none() {
+            world.insert_resource(CommunicationLog::default());
+        }
+        let agents: Vec<Entity> = world
+            .query_filtered::<Entity, With<AgentId>>()
+            .iter(world)
+            .collect();
+        for e in agents {
+            world.entity_mut(e).insert(HiddenState::default());
+        }
+        sim.insert_resource(DccRuntime {
+            network: self.network.clone(),
+            scope: self.scope,
+            epsilon: self.epsilon,
+            explore: (0..n)
+                .map(|i| stream(seed, "dcc.explore", i as u64))
+                .collect(),
+            hidden_in: Vec::new(),
+            last_actions: Vec::new(),
+            buffers: DccBuffers::default(),
+        });
+        sim.add_systems(SimSystems::Talk, run_decision_causal_unit);
+        sim.add_systems(SimSystems::Decide, choose_dcc_actions);
+        Ok(())
+    }
+
+    fn name(&self) -> &str {
+        "DccPlugin"
+    }
+}
+
+/// Talk: gathers hidden states and last actions by id (zero at episode start), runs encoder +
+/// GRU for every agent and counterfactual copy, picks the request pairs, records them in
+/// [`CommunicationLog`] and runs the request and reply rounds.
+pub fn run_decision_causal_unit(
+    obs: Res<Observations>,
+    index: Res<AgentIndex>,
+    episode: Res<EpisodeState>,
+    parallelism: Res<Parallelism>,
+    agents: Query<(&AgentId, &HiddenState, &LastAction)>,
+    mut runtime: ResMut<DccRuntime>,
+    mut log: ResMut<CommunicationLog>,
+) {
+    let rt = &mut *runtime;
+    let n = index.len();
+    rt.hidden_in.resize(n * HIDDEN, 0.0);
+    rt.last_actions.resize(n, None);
+    if episode.tick == 0 {
+        rt.hidden_in.fill(0.0);
+        rt.last_actions.fill(None);
+    } else {
+        for (id, hidden, last) in &agents {
+            let i = id.0 as usize;
+            rt.hidden_in[i * HIDDEN..(i + 1) * HIDDEN].copy_from_slice(&hidden.0);
+            rt.last_actions[i] = last.0;
+        }
+    }
+    let input = StepInput {
+        observations: &obs.data,
+        positions: &index.positions,
+        neighbour_offsets: &obs.offsets,
+        neighbours: &obs.neighbours,
+        last_actions: &rt.last_actions,
+        hidden: &rt.hidden_in,
+    };
+    rt.network
+        .select_requests(&input, rt.scope, &parallelism, &mut rt.buffers);
+    log.record(rt.buffers.pairs.iter().copied());
+    rt.network.communicate(&index.positions, &mut rt.buffers);
+}
+
+/// Decide: Q-values of the communicated hidden states, the greedy action (or with
+/// probability ε a uniformly random one), and the hidden states back onto the agents.
+pub fn choose_dcc_actions(
+    mut runtime: ResMut<DccRuntime>,
+    mut actions: ResMut<Actions>,
+    mut agents: Query<(&AgentId, &mut HiddenState)>,
+) {
+    let rt = &mut *runtime;
+    rt.network.q_values(&mut rt.buffers);
+    for (i, &g) in rt.buffers.greedy.iter().enumerate() {
+        let mut a = g as usize;
+        if rt.epsilon > 0.0 {
+            let rng = &mut rt.explore[i];
+            if rng.random::<f32>() < rt.epsilon {
+                a = rng.random_range(0..ACTIONS as u32) as usize;
+            }
+        }
+        actions.0[i] = Action::from_index(a).expect("five actions");
+    }
+    for (id, mut hidden) in &mut agents {
+        let i = id.0 as usize;
+        hidden
+            .0
+            .copy_from_slice(&rt.buffers.hidden[i * HIDDEN..(i + 1) * HIDDEN]);
+    }
+}

@@ -12,6 +12,7 @@
 //! assert!(summary.solved);
 //! ```
 
+pub mod bench;
 pub mod cli;
 
 pub use panofleet_engine as engine;

@@ -1,6 +1,8 @@
 //! The `panofleet` command line: argument parsing and dispatch of the subcommands (one file
 //! each). It lives in the library so that tests can run it in-process via [`run_with_args`].
 
+mod bench;
+mod merge;
 mod run;
 
 use clap::{Parser, Subcommand};
@@ -17,6 +19,11 @@ struct Cli {
 enum Command {
     /// Run a scene headless and print a summary.
     Run(run::RunArgs),
+    /// Run a benchmark sweep (policies × FOVs × agents × instances) and write records,
+    /// summaries and plots; a rerun resumes.
+    Bench(bench::BenchArgs),
+    /// Join bench folders (the shards of a job array) into one.
+    Merge(merge::MergeArgs),
 }
 
 /// A failure of a subcommand, printed as one message.
@@ -36,6 +43,9 @@ pub enum CliError {
     /// An argument is wrong.
     #[error("{0}")]
     Usage(String),
+    /// A benchmark sweep or merge failed.
+    #[error("{0}")]
+    Bench(#[from] crate::bench::BenchError),
 }
 
 /// Runs the command line with the process's arguments; errors are printed, exit code 2.
@@ -69,5 +79,7 @@ where
 fn dispatch(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Run(args) => run::run(args),
+        Command::Bench(args) => bench::run(args),
+        Command::Merge(args) => merge::run(args),
     }
 }

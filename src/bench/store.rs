@@ -1,0 +1,216 @@
+//! A bench output folder: `sweep.json` (the settings every episode in it shares),
+//! `episodes.jsonl` (one JSON line per episode, appended as episodes finish, a torn last line
+//! trimmed on resume, rewritten sorted at the end) and the file names of the reports.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use panofleet_engine::io::write_atomic;
+use panofleet_systems::metrics::EpisodeRecord;
+use serde::{Deserialize, Serialize};
+
+use super::BenchError;
+use super::spec::Shard;
+
+/// One JSON line per episode.
+pub const EPISODES_FILE: &str = "episodes.jsonl";
+/// The sweep's settings.
+pub const MANIFEST_FILE: &str = "sweep.json";
+/// Summary per (policy, FOV, map, agents), CSV.
+pub const SUMMARY_CSV_FILE: &str = "summary.csv";
+/// The same summary as Markdown tables.
+pub const SUMMARY_MD_FILE: &str = "summary.md";
+/// Folder of the plots.
+pub const PLOTS_DIR: &str = "plots";
+
+const FORMAT: &str = "panofleet bench v1";
+
+/// The settings that change an episode's outcome without being part of its key: results
+/// with different settings never share a folder.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepSettings {
+    /// Suite name (`dcc-testset`, `movingai`, `random`).
+    pub suite: String,
+    /// `--max-steps` (`None`: the suite's default).
+    pub max_steps: Option<u32>,
+    /// Whether robot bodies were checked for contacts.
+    pub physics: bool,
+    /// Root seed (policy streams; random instances).
+    pub seed: u64,
+    /// Obstacle density of generated maps (random suite).
+    pub density: Option<f64>,
+}
+
+/// `sweep.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// File format tag.
+    pub format: String,
+    /// Shared settings.
+    pub settings: SweepSettings,
+    /// Which shard of the sweep the folder holds (`None`: all of it, or a merge).
+    pub shard: Option<Shard>,
+}
+
+impl Manifest {
+    /// A manifest for these settings.
+    pub fn new(settings: SweepSettings, shard: Option<Shard>) -> Self {
+        Self {
+            format: FORMAT.into(),
+            settings,
+            shard,
+        }
+    }
+}
+
+fn read_error(path: &Path, source: std::io::Error) -> BenchError {
+    BenchError::Read {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn write_error(path: &Path, source: std::io::Error) -> BenchError {
+    BenchError::Write {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Reads `dir/sweep.json`; `None` when the folder has none.
+pub fn read_manifest(dir: &Path) -> Result<Option<Manifest>, BenchError> {
+    let path = dir.join(MANIFEST_FILE);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(read_error(&path, e)),
+    };
+    let m: Manifest = serde_json::from_str(&text).map_err(|e| BenchError::Results {
+        path: path.clone(),
+        line: e.line(),
+        message: format!("not a bench manifest: {e}"),
+        fix: "restore the file, or delete the folder and rerun the sweep".into(),
+    })?;
+    if m.format != FORMAT {
+        return Err(BenchError::Results {
+            path,
+            line: 1,
+            message: format!("format {:?}, expected {FORMAT:?}", m.format),
+            fix: "use a folder written by this version of panofleet bench".into(),
+        });
+    }
+    Ok(Some(m))
+}
+
+/// Writes `dir/sweep.json` atomically.
+pub fn write_manifest(dir: &Path, m: &Manifest) -> Result<(), BenchError> {
+    let path = dir.join(MANIFEST_FILE);
+    let text = serde_json::to_string_pretty(m).expect("manifest serialises");
+    write_atomic(&path, |w| w.write_all(format!("{text}\n").as_bytes()))
+        .map_err(|e| write_error(&path, e))
+}
+
+/// What reading an `episodes.jsonl` found.
+#[derive(Debug, Default)]
+pub struct Loaded {
+    /// The records, in file order, without repeated keys (the first one is kept).
+    pub records: Vec<EpisodeRecord>,
+    /// Bytes of an unfinished last line (an interrupted write), dropped.
+    pub torn_bytes: usize,
+    /// Records whose key appeared earlier in the file, dropped.
+    pub duplicates: usize,
+}
+
+/// Reads `path` (absent: empty). A last line without its newline is an interrupted write:
+/// it is dropped, and with `trim` cut from the file so that appending can go on. Any other
+/// line that is not a record is an error naming the line.
+pub fn read_episodes(path: &Path, trim: bool) -> Result<Loaded, BenchError> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Loaded::default()),
+        Err(e) => return Err(read_error(path, e)),
+    };
+    let complete = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let mut loaded = Loaded {
+        torn_bytes: bytes.len() - complete,
+        ..Loaded::default()
+    };
+    if trim && loaded.torn_bytes > 0 {
+        let f = std::fs::OpenOptions::new()
+            .write(true)
+            .open(path)
+            .map_err(|e| write_error(path, e))?;
+        f.set_len(complete as u64)
+            .map_err(|e| write_error(path, e))?;
+        f.sync_all().map_err(|e| write_error(path, e))?;
+    }
+    let mut seen = std::collections::HashSet::new();
+    for (i, line) in bytes[..complete].split(|&b| b == b'\n').enumerate() {
+        if line.iter().all(u8::is_ascii_whitespace) {
+            continue;
+        }
+        let record: EpisodeRecord =
+            serde_json::from_slice(line).map_err(|e| BenchError::Results {
+                path: path.to_path_buf(),
+                line: i + 1,
+                message: format!("not an episode record: {e}"),
+                fix: "delete that line and rerun: its episode runs again".into(),
+            })?;
+        if seen.insert(record.key()) {
+            loaded.records.push(record);
+        } else {
+            loaded.duplicates += 1;
+        }
+    }
+    Ok(loaded)
+}
+
+/// Appends records to `episodes.jsonl`, one whole line per write.
+pub struct Appender {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl Appender {
+    /// Opens `path` for appending (creating it).
+    pub fn open(path: &Path) -> Result<Self, BenchError> {
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|e| write_error(parent, e))?;
+        }
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| write_error(path, e))?;
+        Ok(Self {
+            file,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Appends one record as one line.
+    pub fn append(&mut self, record: &EpisodeRecord) -> Result<(), BenchError> {
+        let mut line = serde_json::to_vec(record).expect("record serialises");
+        line.push(b'\n');
+        self.file
+            .write_all(&line)
+            .map_err(|e| write_error(&self.path, e))
+    }
+}
+
+/// Sorts records into the canonical order (map, agents, policy, FOV, instance).
+pub fn sort_records(records: &mut [EpisodeRecord]) {
+    records.sort_by_cached_key(EpisodeRecord::key);
+}
+
+/// Rewrites `path` atomically with `records` (already sorted).
+pub fn write_episodes(path: &Path, records: &[EpisodeRecord]) -> Result<(), BenchError> {
+    write_atomic(path, |w| {
+        for r in records {
+            serde_json::to_writer(&mut *w, r).map_err(std::io::Error::other)?;
+            w.write_all(b"\n")?;
+        }
+        Ok(())
+    })
+    .map_err(|e| write_error(path, e))
+}

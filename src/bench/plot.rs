@@ -121,18 +121,20 @@ where
         .margin(14)
         .x_label_area_size(50)
         .y_label_area_size(76)
-        .build_cartesian_2d((0..k - 1).into_segmented(), 0.0..y_max)
+        .build_cartesian_2d(-0.5..k as f64 - 0.5, 0.0..y_max)
         .map_err(e)?;
-    let label = |v: &SegmentValue<i32>| match v {
-        SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
-            c.categories.get(*i as usize).cloned().unwrap_or_default()
+    let label = |x: &f64| {
+        let i = x.round();
+        if (x - i).abs() < 1e-6 && i >= 0.0 {
+            c.categories.get(i as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
         }
-        SegmentValue::Last => String::new(),
     };
     chart
         .configure_mesh()
         .disable_x_mesh()
-        .light_line_style(RGBColor(238, 238, 238))
+        .light_line_style(WHITE)
         .x_labels(c.categories.len())
         .x_label_formatter(&label)
         .x_desc(c.x_axis)
@@ -143,18 +145,12 @@ where
         .map_err(e)?;
     for (i, (name, points)) in c.series.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
-        let data: Vec<(SegmentValue<i32>, f64)> = points
-            .iter()
-            .map(|(x, y)| (SegmentValue::CenterOf(*x as i32), *y))
-            .collect();
+        let data: Vec<(f64, f64)> = points.iter().map(|(x, y)| (*x as f64, *y)).collect();
         chart
             .draw_series(LineSeries::new(data.clone(), color.stroke_width(2)))
             .map_err(e)?;
         chart
-            .draw_series(
-                data.iter()
-                    .map(|p| Circle::new(p.clone(), 4, color.filled())),
-            )
+            .draw_series(data.iter().map(|p| Circle::new(*p, 4, color.filled())))
             .map_err(e)?;
         let y = 60 + 24 * i as i32;
         legend
@@ -220,6 +216,98 @@ fn file_safe(s: &str) -> String {
         .collect()
 }
 
+/// What a chart puts along x; the other of FOV and agent count tells the lines apart.
+#[derive(Clone, Copy, PartialEq)]
+enum Axis {
+    Fov,
+    Agents,
+}
+
+impl Axis {
+    fn of(self, r: &GroupSummary) -> u64 {
+        match self {
+            Axis::Fov => r.fov as u64,
+            Axis::Agents => r.agents as u64,
+        }
+    }
+
+    fn other(self) -> Axis {
+        match self {
+            Axis::Fov => Axis::Agents,
+            Axis::Agents => Axis::Fov,
+        }
+    }
+
+    fn label(self, v: u64) -> String {
+        match self {
+            Axis::Fov => format!("{v}×{v}"),
+            Axis::Agents => v.to_string(),
+        }
+    }
+
+    fn series_name(self, v: u64) -> String {
+        match self {
+            Axis::Fov => format!("FOV {v}×{v}"),
+            Axis::Agents => format!("{v} agents"),
+        }
+    }
+}
+
+/// The chart of metric `m` against `axis` for the rows of one map; `None` when the rows hold
+/// fewer than two values along the axis or no value of the metric.
+fn chart(m: &Metric, map: &str, rows: &[&GroupSummary], axis: Axis) -> Option<Chart> {
+    let values = |a: Axis| -> Vec<u64> {
+        rows.iter()
+            .map(|r| a.of(r))
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect()
+    };
+    let (xs, lines) = (values(axis), values(axis.other()));
+    if xs.len() < 2 {
+        return None;
+    }
+    let policies: BTreeSet<&str> = rows.iter().map(|r| r.policy.as_str()).collect();
+    let mut series = Vec::new();
+    for p in &policies {
+        for &line in &lines {
+            let points: Vec<(usize, f64)> = xs
+                .iter()
+                .enumerate()
+                .filter_map(|(i, &x)| {
+                    rows.iter()
+                        .find(|r| r.policy == *p && axis.of(r) == x && axis.other().of(r) == line)
+                        .and_then(|r| (m.value)(r))
+                        .map(|v| (i, v))
+                })
+                .collect();
+            if points.is_empty() {
+                continue;
+            }
+            let name = match (policies.len() > 1, lines.len() > 1) {
+                (true, true) => format!("{p}, {}", axis.other().series_name(line)),
+                (true, false) => p.to_string(),
+                (false, _) => axis.other().series_name(line),
+            };
+            series.push((name, points));
+        }
+    }
+    (!series.is_empty()).then(|| Chart {
+        title: match axis {
+            Axis::Fov => format!("{} vs FOV, {map}", m.title),
+            Axis::Agents => format!("{} vs agents, {map}", m.title),
+        },
+        x_axis: match axis {
+            Axis::Fov => "field of view",
+            Axis::Agents => "number of agents",
+        },
+        y_axis: m.axis,
+        categories: xs.iter().map(|&x| axis.label(x)).collect(),
+        series,
+        unit_interval: m.unit_interval,
+    })
+}
+
 /// Draws every plot of `rows` under `dir/<map>/`: `<metric>_vs_fov` when the rows hold two
 /// or more FOVs, `<metric>_vs_agents` when they hold two or more agent counts. Returns the
 /// files written.
@@ -232,100 +320,13 @@ pub fn write_plots(rows: &[GroupSummary], dir: &Path) -> Result<Vec<PathBuf>, Be
     let maps: BTreeSet<&str> = rows.iter().map(|r| r.map.as_str()).collect();
     for map in maps {
         let rows: Vec<&GroupSummary> = rows.iter().filter(|r| r.map == map).collect();
-        let fovs: Vec<u32> = rows
-            .iter()
-            .map(|r| r.fov)
-            .collect::<BTreeSet<_>>()
-            .into_iter()
-            .collect();
-        let agents: Vec<usize> = rows
-            .iter()
-            .map(|r| r.agents)
-            .collect::<BTreeSet<_>>()
-            .into_iter()
-            .collect();
-        let policies: Vec<&str> = rows
-            .iter()
-            .map(|r| r.policy.as_str())
-            .collect::<BTreeSet<_>>()
-            .into_iter()
-            .collect();
-        let many_policies = policies.len() > 1;
         for m in METRICS {
-            if fovs.len() >= 2 {
-                let mut series = Vec::new();
-                for p in &policies {
-                    for &n in &agents {
-                        let points: Vec<(usize, f64)> = fovs
-                            .iter()
-                            .enumerate()
-                            .filter_map(|(i, f)| {
-                                rows.iter()
-                                    .find(|r| r.policy == *p && r.agents == n && r.fov == *f)
-                                    .and_then(|r| (m.value)(r))
-                                    .map(|v| (i, v))
-                            })
-                            .collect();
-                        if !points.is_empty() {
-                            let name = if many_policies {
-                                format!("{p}, {n} agents")
-                            } else {
-                                format!("{n} agents")
-                            };
-                            series.push((name, points));
-                        }
-                    }
-                }
-                if !series.is_empty() {
-                    let chart = Chart {
-                        title: format!("{} vs FOV, {map}", m.title),
-                        x_axis: "field of view",
-                        y_axis: m.axis,
-                        categories: fovs.iter().map(|f| format!("{f}×{f}")).collect(),
-                        series,
-                        unit_interval: m.unit_interval,
-                    };
-                    let stem = dir.join(file_safe(map)).join(format!("{}_vs_fov", m.file));
-                    written.extend(render(&chart, &stem)?);
-                }
-            }
-            if agents.len() >= 2 {
-                let mut series = Vec::new();
-                for p in &policies {
-                    for &f in &fovs {
-                        let points: Vec<(usize, f64)> = agents
-                            .iter()
-                            .enumerate()
-                            .filter_map(|(i, n)| {
-                                rows.iter()
-                                    .find(|r| r.policy == *p && r.agents == *n && r.fov == f)
-                                    .and_then(|r| (m.value)(r))
-                                    .map(|v| (i, v))
-                            })
-                            .collect();
-                        if !points.is_empty() {
-                            let name = match (many_policies, fovs.len() > 1) {
-                                (true, true) => format!("{p}, FOV {f}×{f}"),
-                                (true, false) => p.to_string(),
-                                (false, _) => format!("FOV {f}×{f}"),
-                            };
-                            series.push((name, points));
-                        }
-                    }
-                }
-                if !series.is_empty() {
-                    let chart = Chart {
-                        title: format!("{} vs agents, {map}", m.title),
-                        x_axis: "number of agents",
-                        y_axis: m.axis,
-                        categories: agents.iter().map(|n| n.to_string()).collect(),
-                        series,
-                        unit_interval: m.unit_interval,
-                    };
+            for (axis, suffix) in [(Axis::Fov, "vs_fov"), (Axis::Agents, "vs_agents")] {
+                if let Some(c) = chart(m, map, &rows, axis) {
                     let stem = dir
                         .join(file_safe(map))
-                        .join(format!("{}_vs_agents", m.file));
-                    written.extend(render(&chart, &stem)?);
+                        .join(format!("{}_{suffix}", m.file));
+                    written.extend(render(&c, &stem)?);
                 }
             }
         }

@@ -322,42 +322,35 @@ fn bad_bench_arguments_get_errors_naming_the_flag_and_the_fix() {
         e.contains("--suite mapf-bench") && e.contains("dcc-testset, movingai or random"),
         "{e}"
     );
-    let e = with(&["--policy", "astar"]);
-    assert!(
-        e.contains("--policy") && e.contains("unknown policy") && e.contains("Greedy"),
-        "{e}"
-    );
-    let e = with(&["--policy", "greedy,"]);
-    assert!(e.contains("--policy") && e.contains("empty item"), "{e}");
-    let e = with(&["--policy", "Greedy(hurry: true)"]);
-    assert!(e.contains("--policy") && e.contains("Greedy"), "{e}");
-    let e = with(&["--instances", "5..2"]);
-    assert!(
-        e.contains("--instances") && e.contains("empty") && e.contains("0..100"),
-        "{e}"
-    );
-    let e = with(&["--instances", "0..x"]);
-    assert!(e.contains("--instances") && e.contains("\"x\""), "{e}");
-    let e = with(&["--shard", "3/2"]);
-    assert!(
-        e.contains("--shard") && e.contains("3/2") && e.contains("between 1 and N"),
-        "{e}"
-    );
-    let e = with(&["--fov", "4"]);
-    assert!(e.contains("--fov") && e.contains("odd"), "{e}");
-    let e = with(&["--fov", "13"]);
-    assert!(
-        e.contains("--fov") && e.contains("smaller than the map"),
-        "{e}"
-    );
-    let e = with(&["--agents", "4,,8"]);
-    assert!(e.contains("--agents") && e.contains("empty item"), "{e}");
-    let e = with(&["--density", "1.5"]);
-    assert!(e.contains("--density") && e.contains("[0, 1)"), "{e}");
-    let e = with(&["--jobs", "0"]);
-    assert!(e.contains("--jobs"), "{e}");
-    let e = with(&["--map", "x.map"]);
-    assert!(e.contains("--map") && e.contains("random suite"), "{e}");
+    // (extra arguments, what the message must say)
+    let cases: &[(&[&str], &[&str])] = &[
+        (
+            &["--policy", "astar"],
+            &["--policy", "unknown policy", "Greedy"],
+        ),
+        (&["--policy", "greedy,"], &["--policy", "empty item"]),
+        (&["--policy", "Greedy(hurry: true)"], &["--policy", "hurry"]),
+        (
+            &["--instances", "5..2"],
+            &["--instances", "empty", "0..100"],
+        ),
+        (&["--instances", "0..x"], &["--instances", "\"x\""]),
+        (&["--shard", "3/2"], &["--shard", "3/2", "between 1 and N"]),
+        (&["--shard", "two"], &["--shard", "K/N"]),
+        (&["--fov", "4"], &["--fov", "odd"]),
+        (&["--fov", "13"], &["--fov", "smaller than the map"]),
+        (&["--agents", "4,,8"], &["--agents", "empty item"]),
+        (&["--density", "1.5"], &["--density", "[0, 1)"]),
+        (&["--jobs", "0"], &["--jobs"]),
+        (&["--max-steps", "0"], &["--max-steps"]),
+        (&["--map", "x.map"], &["--map", "random suite"]),
+    ];
+    for (extra, needles) in cases {
+        let e = with(extra);
+        for n in *needles {
+            assert!(e.contains(n), "{extra:?}: {e:?} does not mention {n:?}");
+        }
+    }
     let missing = out.join("no-such-data");
     let e = cli_error(&[
         "bench",

@@ -17,6 +17,7 @@ pub mod cli;
 
 pub use panofleet_engine as engine;
 pub use panofleet_systems as systems;
+pub use panofleet_thetaimu as thetaimu;
 pub use panofleet_dcc as dcc;
 
 /// The names most users need.

@@ -2,6 +2,7 @@
 //! each). It lives in the library so that tests can run it in-process via [`run_with_args`].
 
 mod bench;
+mod inspect;
 mod merge;
 mod run;
 
@@ -24,6 +25,9 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Join bench folders (the shards of a job array) into one.
     Merge(merge::MergeArgs),
+    /// Summarise a Theta-IMU recording (video_meta.pb3): counts, rates, time span, gaps;
+    /// `--csv imu|frames` dumps it.
+    Inspect(inspect::InspectArgs),
 }
 
 /// A failure of a subcommand, printed as one message.
@@ -81,5 +85,6 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Run(args) => run::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Merge(args) => merge::run(args),
+        Command::Inspect(args) => inspect::run(args),
     }
 }

@@ -10,12 +10,19 @@
 //! | [`reader`] | message-by-message reading with byte offsets in errors |
 //! | [`sync`] | ERP phase correlation for yaw, t_s estimation against the gyro |
 //! | [`fft`] | the FFT behind the phase correlation |
+//! | [`export`] | EuRoC-style folder and Kalibr `imu.yaml` |
+//! | [`session`] | record a running simulation into Theta-IMU folders |
 
+pub mod export;
 pub mod fft;
 pub mod proto;
 pub mod reader;
+pub mod session;
 pub mod sync;
 pub mod writer;
+
+pub use prost;
+pub use prost_types;
 
 /// The `.proto` schema this crate writes (proto3, package `thetaimu`).
 pub const PROTO_SCHEMA: &str = include_str!("../proto/thetaimu.proto");

@@ -8,7 +8,7 @@
 use crate::fft::{Complex, Fft};
 
 /// Why an offset could not be estimated.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Clone, Debug, thiserror::Error, PartialEq)]
 pub enum SyncError {
     /// Fewer than three frame pairs.
     #[error(

@@ -242,8 +242,9 @@ fn describe_settings(s: &SweepSettings) -> String {
     )
 }
 
-/// Canonical policies: each is built once on `probe` to check that it exists and accepts its
-/// settings, and renamed as registered (`greedy` → `Greedy()`).
+/// Canonical policies: each is built on `probe` at every FOV of the sweep, to check that it
+/// exists and accepts its settings there (a DCC policy finds weights for each FOV), and
+/// renamed as registered (`greedy` → `Greedy()`).
 fn resolve_policies(
     config: &BenchConfig,
     probe: &Arc<suite::Task>,
@@ -251,58 +252,65 @@ fn resolve_policies(
     let mut out: Vec<PolicySpec> = Vec::new();
     for text in &config.policies {
         let spec = spec::policy_spec(text)?;
-        let ep = Episode {
-            key: EpisodeKey {
-                map: probe.map.clone(),
-                agents: probe.agents,
-                policy: spec.ron.clone(),
-                fov: config.fovs[0],
-                instance: probe.instance,
-            },
-            task: probe.clone(),
-            policy: spec.clone(),
-            seed: config.seed,
-            max_steps: config.max_steps,
-            physics: config.physics,
-        };
-        let (sim, _) = ep.build().map_err(|e| match e {
-            BenchError::Episode { source, .. } => {
-                use panofleet_engine::prelude::{SceneError, SimError};
-                let (flag, message, fix) = match *source {
-                    SimError::Scene(SceneError::Invalid {
-                        field,
-                        message,
-                        fix,
-                        ..
-                    }) => match field.as_str() {
-                        "fov" => ("--fov", message, fix),
-                        "policy" => ("--policy", format!("{text}: {message}"), fix),
-                        _ => (
-                            "--policy",
-                            format!("{text}: field `{field}`: {message}"),
-                            fix,
-                        ),
-                    },
-                    other => (
-                        "--policy",
-                        format!("{text}: {other}"),
-                        "name a registered policy with settings it accepts".to_string(),
-                    ),
-                };
-                BenchError::Argument {
-                    flag: flag.into(),
-                    message,
-                    fix,
-                }
-            }
-            other => other,
-        })?;
-        let canonical = spec::canonical_policy(&spec, sim.policy_name());
+        let mut canonical = None;
+        for &fov in &config.fovs {
+            let ep = Episode {
+                key: EpisodeKey {
+                    map: probe.map.clone(),
+                    agents: probe.agents,
+                    policy: spec.ron.clone(),
+                    fov,
+                    instance: probe.instance,
+                },
+                task: probe.clone(),
+                policy: spec.clone(),
+                seed: config.seed,
+                max_steps: config.max_steps,
+                physics: config.physics,
+            };
+            let (sim, _) = ep.build().map_err(|e| probe_error(e, text, fov))?;
+            canonical = Some(spec::canonical_policy(&spec, sim.policy_name()));
+        }
+        let canonical = canonical.expect("at least one FOV");
         if !out.contains(&canonical) {
             out.push(canonical);
         }
     }
     Ok(out)
+}
+
+/// A failed probe build as an argument error of `--policy` or `--fov`.
+fn probe_error(e: BenchError, policy: &str, fov: u32) -> BenchError {
+    use panofleet_engine::prelude::{SceneError, SimError};
+    let BenchError::Episode { source, .. } = e else {
+        return e;
+    };
+    let (flag, message, fix) = match *source {
+        SimError::Scene(SceneError::Invalid {
+            field,
+            message,
+            fix,
+            ..
+        }) => match field.as_str() {
+            "fov" => ("--fov", message, fix),
+            "policy" => ("--policy", format!("{policy} at FOV {fov}: {message}"), fix),
+            _ => (
+                "--policy",
+                format!("{policy} at FOV {fov}: field `{field}`: {message}"),
+                fix,
+            ),
+        },
+        other => (
+            "--policy",
+            format!("{policy} at FOV {fov}: {other}"),
+            "name a registered policy with settings it accepts".to_string(),
+        ),
+    };
+    BenchError::Argument {
+        flag: flag.into(),
+        message,
+        fix,
+    }
 }
 
 fn rewrite_outputs(

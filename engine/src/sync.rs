@@ -128,14 +128,19 @@ pub fn rebuild_agent_index(
 ) {
     let n = agents.iter().len();
     let index = &mut *index;
-    index.entities.resize(n, Entity::PLACEHOLDER);
-    index.positions.resize(n, Cell::new(0, 0));
-    index.goals.resize(n, Cell::new(0, 0));
     if index.cell_agent.len() != grid.map.len() {
         index.cell_agent = vec![AgentIndex::NONE; grid.map.len()];
     } else {
-        index.cell_agent.fill(AgentIndex::NONE);
+        // Clear only the cells of the last rebuild (the map is large, the fleet is not).
+        for p in &index.positions {
+            if grid.map.contains(*p) {
+                index.cell_agent[grid.map.index(*p)] = AgentIndex::NONE;
+            }
+        }
     }
+    index.entities.resize(n, Entity::PLACEHOLDER);
+    index.positions.resize(n, Cell::new(0, 0));
+    index.goals.resize(n, Cell::new(0, 0));
     for (e, id, pos, goal) in &agents {
         let i = id.0 as usize;
         index.entities[i] = e;

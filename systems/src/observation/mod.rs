@@ -21,6 +21,8 @@ pub struct Observations {
     pub neighbours: Vec<u32>,
     /// Offsets into `neighbours` (agents + 1 entries).
     pub offsets: Vec<u32>,
+    /// Per-agent neighbour slots filled in parallel, then compacted into `neighbours`.
+    slots: Vec<u32>,
 }
 
 impl Observations {
@@ -102,8 +104,10 @@ pub fn fill_observations(
     obs.fov = fov;
     obs.data.resize(n * per_agent, 0.0);
     // Per-agent neighbour slots: the count, then up to l² − 1 ids, written in parallel.
-    let mut scratch = std::mem::take(&mut obs.neighbours);
-    scratch.resize(n * (slots + 1), 0);
+    let mut scratch = std::mem::take(&mut obs.slots);
+    if scratch.len() < n * (slots + 1) {
+        scratch.resize(n * (slots + 1), 0);
+    }
     // Chunks of agents are independent, so any thread count gives the same buffers.
     const CHUNK_AGENTS: usize = 16;
     parallelism.for_each_chunk_pair_mut(
@@ -114,23 +118,99 @@ pub fn fill_observations(
         |chunk, out, neighbours| {
             for (k, (agent_out, slot)) in out.chunks_mut(per_agent).zip(neighbours.chunks_mut(slots + 1)).enumerate() {
                 let i = chunk * CHUNK_AGENTS + k;
-                write_agent(i, l, boundary, map, index, &tables[i], agent_out, slot);
+                let written = match l {
+                    3 => write_interior::<3>(i, map, index, &tables[i], agent_out, slot),
+                    5 => write_interior::<5>(i, map, index, &tables[i], agent_out, slot),
+                    7 => write_interior::<7>(i, map, index, &tables[i], agent_out, slot),
+                    9 => write_interior::<9>(i, map, index, &tables[i], agent_out, slot),
+                    11 => write_interior::<11>(i, map, index, &tables[i], agent_out, slot),
+                    _ => false,
+                };
+                if !written {
+                    write_agent(i, l, boundary, map, index, &tables[i], agent_out, slot);
+                }
             }
         },
     );
     obs.offsets.clear();
     obs.offsets.push(0);
-    let mut compact = 0usize;
+    obs.neighbours.clear();
     for i in 0..n {
-        let base = i * (slots + 1);
-        let count = scratch[base] as usize;
-        scratch.copy_within(base + 1..base + 1 + count, compact);
-        scratch[compact..compact + count].sort_unstable();
-        compact += count;
-        obs.offsets.push(compact as u32);
+        let slot = &mut scratch[i * (slots + 1)..(i + 1) * (slots + 1)];
+        let count = slot[0] as usize;
+        let ids = &mut slot[1..1 + count];
+        ids.sort_unstable();
+        obs.neighbours.extend_from_slice(ids);
+        obs.offsets.push(obs.neighbours.len() as u32);
     }
-    scratch.truncate(compact);
-    obs.neighbours = scratch;
+    obs.slots = scratch;
+}
+
+/// 1.0 for bit 1 and 0.0 for bit 0, by building the float's bits (no int → float conversion,
+/// which is slow and blocks vectorisation).
+#[inline(always)]
+fn one_if(bit: u32) -> f32 {
+    f32::from_bits(bit.wrapping_neg() & 0x3F80_0000)
+}
+
+/// The fast path for a window that lies wholly inside the map, with the side `L` known at
+/// compile time so that every row loop is unrolled; returns false (writing nothing) when the
+/// window crosses the map's edge.
+#[inline]
+fn write_interior<const L: usize>(
+    i: usize,
+    map: &GridMap,
+    index: &AgentIndex,
+    table: &DistanceTable,
+    out: &mut [f32],
+    neighbours: &mut [u32],
+) -> bool {
+    let r = (L / 2) as i32;
+    let p = index.positions[i];
+    let (w, h) = (map.width() as i32, map.height() as i32);
+    if p.row - r < 0 || p.col - r < 0 || p.row + r >= h || p.col + r >= w {
+        return false;
+    }
+    let ll = L * L;
+    let (ch_agents, rest) = out.split_at_mut(ll);
+    let (ch_obst, rest) = rest.split_at_mut(ll);
+    let (ch_up, rest) = rest.split_at_mut(ll);
+    let (ch_down, rest) = rest.split_at_mut(ll);
+    let (ch_left, rest) = rest.split_at_mut(ll);
+    let ch_right = &mut rest[..ll];
+    let (blocked, closer, cell_agent) = (map.blocked(), table.closer_moves(), &index.cell_agent);
+    let mut found = 0usize;
+    for wr in 0..L {
+        let start = ((p.row - r + wr as i32) * w + p.col - r) as usize;
+        let k = wr * L;
+        let ca: &[u32; L] = cell_agent[start..start + L].try_into().expect("L cells");
+        let bl: &[bool; L] = blocked[start..start + L].try_into().expect("L cells");
+        let cl: &[u8; L] = closer[start..start + L].try_into().expect("L cells");
+        let oa: &mut [f32; L] = (&mut ch_agents[k..k + L]).try_into().expect("L cells");
+        let ob: &mut [f32; L] = (&mut ch_obst[k..k + L]).try_into().expect("L cells");
+        let ou: &mut [f32; L] = (&mut ch_up[k..k + L]).try_into().expect("L cells");
+        let od: &mut [f32; L] = (&mut ch_down[k..k + L]).try_into().expect("L cells");
+        let ol: &mut [f32; L] = (&mut ch_left[k..k + L]).try_into().expect("L cells");
+        let or: &mut [f32; L] = (&mut ch_right[k..k + L]).try_into().expect("L cells");
+        for c in 0..L {
+            oa[c] = one_if((ca[c] != AgentIndex::NONE) as u32);
+            ob[c] = one_if(bl[c] as u32);
+            let m = cl[c] as u32;
+            ou[c] = one_if(m & 1);
+            od[c] = one_if((m >> 1) & 1);
+            ol[c] = one_if((m >> 2) & 1);
+            or[c] = one_if((m >> 3) & 1);
+        }
+        for a in ca {
+            if *a != AgentIndex::NONE && *a as usize != i {
+                found += 1;
+                neighbours[found] = *a;
+            }
+        }
+    }
+    ch_agents[(L / 2) * L + L / 2] = 0.0;
+    neighbours[0] = found as u32;
+    true
 }
 
 thread_local! {

@@ -130,16 +130,24 @@ impl PolicyFactory for DccPolicy {
             Some(w) => scene.resolve_path(w),
             None => default_weights_path(fov),
         };
-        let network = load_network(&path, fov).map_err(|e| {
-            let fix = match (&e, &settings.weights) {
-                (WeightsError::Read { .. }, None) => format!(
-                    "no weights are shipped for fov {fov} yet: train them (`panofleet train`, docs/dcc.md), \
-                     write `Dcc(weights: \"path/to/fov{fov}.safetensors\")`, or for a smoke test create random ones with \
-                     `cargo run -p panofleet-dcc --example init_weights -- --fov {fov} --out plugins/dcc/weights/fov{fov}.safetensors`"
+        if settings.weights.is_none() && !path.exists() {
+            return Err(scene.error(
+                "policy",
+                format!("no DCC weights are shipped for fov {fov} yet (looked for {})", path.display()),
+                format!(
+                    "train them (the training issue, docs/dcc.md), or write `Dcc(weights: \"path/to/fov{fov}.safetensors\")`; \
+                     for a smoke test create random ones with \
+                     `cargo run -p panofleet-dcc --example init_weights -- --fov {fov} --out {}`",
+                    path.display()
                 ),
-                _ => "see docs/dcc.md for the weight format".to_string(),
-            };
-            scene.error("policy", e.to_string(), fix)
+            ));
+        }
+        let network = load_network(&path, fov).map_err(|e| {
+            scene.error(
+                "policy",
+                e.to_string(),
+                "see docs/dcc.md for the weight format",
+            )
         })?;
         Ok(Box::new(DccPlugin {
             network,

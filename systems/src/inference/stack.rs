@@ -100,7 +100,14 @@ impl ConvStack {
     /// Samples per chunk for a batch of `samples` (a function of the batch only, never of
     /// the thread count).
     pub fn chunk_samples(samples: usize) -> usize {
-        if samples <= 64 { 8 } else { 16 }
+        // Larger chunks amortise gemm's packing of the weights (measured: 800×576×128 runs
+        // ~1.6× faster per flop than 200×576×128); small batches keep chunks small so that
+        // two threads still share the work.
+        match samples {
+            0..=47 => 8,
+            48..=191 => 16,
+            _ => 32,
+        }
     }
 
     /// Runs the stack on `samples` channel-first inputs (`[samples × C × side × side]`) into

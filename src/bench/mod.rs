@@ -242,9 +242,9 @@ fn describe_settings(s: &SweepSettings) -> String {
     )
 }
 
-/// Canonical policies: each is built on `probe` at every FOV of the sweep, to check that it
-/// exists and accepts its settings there (a DCC policy finds weights for each FOV), and
-/// renamed as registered (`greedy` → `Greedy()`).
+/// Canonical policies: each is built on `probe` (an instance with the fewest agents) at every
+/// FOV of the sweep, to check that it exists and accepts its settings there (a DCC policy
+/// finds weights for each FOV), and renamed as registered (`greedy` → `Greedy()`).
 fn resolve_policies(
     config: &BenchConfig,
     probe: &Arc<suite::Task>,
@@ -370,7 +370,7 @@ pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
     .into_iter()
     .map(Arc::new)
     .collect();
-    let Some(probe) = tasks.first() else {
+    let Some(probe) = tasks.iter().min_by_key(|t| t.agents) else {
         return Err(BenchError::Argument {
             flag: "--instances".into(),
             message: "the sweep selects no instance".into(),

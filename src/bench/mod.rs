@@ -432,7 +432,7 @@ pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
     };
     bar.set_style(
         indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} episodes ({per_sec}, eta {eta}) {msg}",
+            "{elapsed_precise} [{wide_bar}] {pos}/{len} episodes, eta {eta} {msg}",
         )
         .expect("valid template")
         .progress_chars("=> "),

@@ -4,7 +4,7 @@
 
 use glam::{DVec2, DVec3};
 use panofleet_engine::components::MountPose;
-use panofleet_engine::imu::Imu;
+use panofleet_engine::imu::{Imu, SensorKind};
 use panofleet_engine::motion::MotionSample;
 
 /// What a perfect IMU would measure at one instant, and where it is.
@@ -56,6 +56,45 @@ pub fn imu_kinematics(m: &MotionSample, mount: &MountPose, imu: &Imu) -> ImuKine
     }
 }
 
+/// What one sensor of a perfect IMU reads (the matching field of [`imu_kinematics`]),
+/// computed with a single sine and cosine: angular velocity (rad/s), specific force (m/s²)
+/// or magnetic field (µT) in the IMU frame. `mount_yaw_sin_cos` is the sine and cosine of
+/// the mount's yaw.
+#[inline]
+pub fn sensor_reading(
+    kind: SensorKind,
+    m: &MotionSample,
+    mount: &MountPose,
+    mount_yaw_sin_cos: (f64, f64),
+    imu: &Imu,
+) -> DVec3 {
+    let (sy, cy) = mount_yaw_sin_cos;
+    // Body frame → IMU frame: a rotation by −mount yaw about z.
+    let to_imu = |v: DVec3| DVec3::new(cy * v.x + sy * v.y, -sy * v.x + cy * v.y, v.z);
+    match kind {
+        SensorKind::Gyroscope => DVec3::new(0.0, 0.0, m.yaw_rate),
+        SensorKind::Accelerometer => {
+            let (s, c) = m.heading.sin_cos();
+            let a = m.acceleration;
+            // The centre's acceleration in the body frame, plus the lever-arm terms
+            // α × r + ω × (ω × r) of the mount offset r (body frame), plus gravity.
+            let r = mount.offset.as_dvec3();
+            let (w, alpha) = (m.yaw_rate, m.yaw_acceleration);
+            let body = DVec3::new(
+                c * a.x + s * a.y - alpha * r.y - w * w * r.x,
+                -s * a.x + c * a.y + alpha * r.x - w * w * r.y,
+                imu.gravity,
+            );
+            to_imu(body)
+        }
+        SensorKind::Magnetometer => {
+            let (s, c) = m.heading.sin_cos();
+            let f = imu.magnetic_field;
+            to_imu(DVec3::new(c * f[0] + s * f[1], -s * f[0] + c * f[1], f[2]))
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -73,6 +112,29 @@ mod tests {
         // Facing north: the north component of the field lies along the IMU's +x.
         assert!((k.magnetic_field.x - imu.magnetic_field[1]).abs() < 1e-9);
         assert!(k.magnetic_field.y.abs() < 1e-9);
+    }
+
+    #[test]
+    fn single_sensor_readings_equal_the_full_kinematics() {
+        let imu = Imu::ideal();
+        let mount = MountPose {
+            offset: Vec3::new(0.3, -0.2, 0.7),
+            yaw: 0.8,
+        };
+        let m = MotionSample {
+            position: glam::DVec2::new(1.0, 2.0),
+            heading: -2.1,
+            velocity: glam::DVec2::new(0.4, -0.3),
+            acceleration: glam::DVec2::new(1.5, 0.7),
+            yaw_rate: 1.3,
+            yaw_acceleration: -2.2,
+        };
+        let k = imu_kinematics(&m, &mount, &imu);
+        let sc = (mount.yaw as f64).sin_cos();
+        let read = |kind| sensor_reading(kind, &m, &mount, sc, &imu);
+        assert!((read(SensorKind::Gyroscope) - k.angular_velocity).length() < 1e-12);
+        assert!((read(SensorKind::Accelerometer) - k.specific_force).length() < 1e-9);
+        assert!((read(SensorKind::Magnetometer) - k.magnetic_field).length() < 1e-9);
     }
 
     #[test]

@@ -15,7 +15,7 @@ use panofleet_engine::prelude::*;
 use panofleet_engine::rng::stream;
 
 pub use interpolation::{ImuSynchronizer, SyncedSample, TimedReading};
-pub use kinematics::{ImuKinematics, imu_kinematics};
+pub use kinematics::{ImuKinematics, imu_kinematics, sensor_reading};
 pub use noise::{NormalStream, SensorNoise};
 
 /// What the IMU systems keep besides the synchronised stream.
@@ -157,16 +157,12 @@ impl ImuState {
         out: &mut ImuReadings,
     ) {
         out.clear();
+        let mount_yaw = (mount.yaw as f64).sin_cos();
         for ch in &mut self.channels {
             while ch.next_ns < tick_end_ns {
                 let t = ch.next_ns;
                 let motion = segment.sample((t - tick_start_ns) as f64 * 1e-9);
-                let kin = imu_kinematics(&motion, mount, imu);
-                let truth = match ch.kind {
-                    SensorKind::Gyroscope => kin.angular_velocity,
-                    SensorKind::Accelerometer => kin.specific_force,
-                    SensorKind::Magnetometer => kin.magnetic_field,
-                };
+                let truth = sensor_reading(ch.kind, &motion, mount, mount_yaw, imu);
                 let (value, bias) = ch.noise.measure(truth, !ch.started);
                 ch.started = true;
                 let reading = TimedReading {
@@ -181,7 +177,7 @@ impl ImuState {
                         if ground_truth {
                             out.truth.push(ImuTruth {
                                 time_ns: reading.time_ns,
-                                kinematics: kin,
+                                kinematics: imu_kinematics(&motion, mount, imu),
                             });
                         }
                     }

@@ -9,8 +9,8 @@ use panofleet_engine::imu::SensorModel;
 use panofleet_engine::rng::StreamRng;
 use rand::Rng;
 
-/// Standard normal draws by the Box–Muller transform (two per pair of uniforms), from a
-/// seeded stream.
+/// Standard normal draws by Marsaglia's polar method (two per accepted pair of uniforms, no
+/// trigonometry), from a seeded stream.
 #[derive(Clone, Debug)]
 pub struct NormalStream {
     rng: StreamRng,
@@ -23,20 +23,28 @@ impl NormalStream {
         Self { rng, spare: None }
     }
 
-    /// A uniform draw in (0, 1).
-    fn uniform(&mut self) -> f64 {
-        ((self.rng.next_u64() >> 11) as f64 + 0.5) * (1.0 / (1u64 << 53) as f64)
+    /// A uniform draw in (−1, 1).
+    #[inline]
+    fn symmetric(&mut self) -> f64 {
+        ((self.rng.next_u64() >> 11) as f64 + 0.5) * (2.0 / (1u64 << 53) as f64) - 1.0
     }
 
     /// One N(0, 1) draw.
+    #[inline]
     pub fn sample(&mut self) -> f64 {
         if let Some(z) = self.spare.take() {
             return z;
         }
-        let r = (-2.0 * self.uniform().ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * self.uniform()).sin_cos();
-        self.spare = Some(r * s);
-        r * c
+        loop {
+            let u = self.symmetric();
+            let v = self.symmetric();
+            let s = u * u + v * v;
+            if s < 1.0 && s > 0.0 {
+                let k = (-2.0 * s.ln() / s).sqrt();
+                self.spare = Some(v * k);
+                return u * k;
+            }
+        }
     }
 
     /// Three independent N(0, 1) draws.

@@ -37,6 +37,8 @@ use panofleet_engine::prelude::*;
 /// | `Greedy` | shortest-path step, wait when taken ([`panofleet_greedy`]) |
 /// | `Dcc` | Q-network with decision causal communication ([`panofleet_dcc`]) |
 /// | `Random` | uniformly random actions, seeded ([`panofleet_random`]) |
+/// | `Pibt` | PIBT, one conflict-free configuration per tick ([`panofleet_pibt`]) |
+/// | `Lacam` | LaCAM/LaCAM* + LNS whole-instance plan, replayed per tick ([`panofleet_lacam`]) |
 pub struct BuiltinPolicies;
 
 impl Plugin for BuiltinPolicies {
@@ -44,6 +46,8 @@ impl Plugin for BuiltinPolicies {
         sim.register_policy(panofleet_greedy::GreedyPolicy);
         sim.register_policy(panofleet_dcc::DccPolicy);
         sim.register_policy(panofleet_random::RandomPolicy);
+        sim.register_policy(panofleet_pibt::PibtPolicy);
+        sim.register_policy(panofleet_lacam::LacamPolicy);
         Ok(())
     }
 

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use panofleet::dcc::{DccBuffers, DccNetwork, DccWeights, StepInput};
+use panofleet::dcc::{Counterfactuals, DccBuffers, DccNetwork, DccWeights, StepInput};
 use panofleet::prelude::*;
 use panofleet::systems::communication::{CommunicationLog, CommunicationScope};
 use panofleet_tests::*;
@@ -96,77 +96,81 @@ fn dcc_teacher_forced_q_values_masks_and_actions_match_every_golden_step() {
     for trace in traces() {
         let name = trace.file.display();
         let weights = DccWeights::load(&trace.weights, FOV).unwrap_or_else(|e| panic!("{e}"));
-        let net = DccNetwork::new(&weights).unwrap();
-        let mut buffers = DccBuffers::default();
-        let steps = trace.json["steps"].as_array().unwrap();
-        let mut worst_q = 0.0f32;
-        let mut worst_h = 0.0f32;
-        for (t, step) in steps.iter().enumerate() {
-            let positions = cells(&step["positions"]);
-            let n = positions.len();
-            let obs = observations(step);
-            assert_eq!(
-                obs.len(),
-                n * 6 * CELLS,
-                "{name}: step {t} observation size"
-            );
-            let last: Vec<Option<Action>> = step["last_action"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|a| a.as_u64().map(|a| Action::from_index(a as usize).unwrap()))
-                .collect();
-            let hidden = if step["hidden_in"].is_null() {
-                vec![0.0; n * 256]
-            } else {
-                floats(&step["hidden_in"])
-            };
-            let (offsets, neighbours) = neighbour_lists(&positions, 4);
-            let input = StepInput {
-                observations: &obs,
-                positions: &positions,
-                neighbour_offsets: &offsets,
-                neighbours: &neighbours,
-                last_actions: &last,
-                hidden: &hidden,
-            };
-            net.step(
-                &input,
-                CommunicationScope::Causal,
-                &Parallelism::serial(),
-                &mut buffers,
-            );
-            assert_eq!(
-                buffers.pairs,
-                mask_pairs(step),
-                "{name}: communication mask at step {t}"
-            );
-            let want_q = floats(&step["q_values"]);
-            for (k, (a, b)) in buffers.q.iter().zip(&want_q).enumerate() {
-                let d = (a - b).abs();
-                worst_q = worst_q.max(d);
-                assert!(
-                    d <= 1e-4,
-                    "{name}: step {t} agent {} Q[{}] = {a}, reference {b}",
-                    k / 5,
-                    k % 5
+        for mode in [Counterfactuals::Delta, Counterfactuals::Full] {
+            let mut net = DccNetwork::new(&weights).unwrap();
+            net.set_counterfactuals(mode);
+            let name = format!("{name} ({mode:?} counterfactuals)");
+            let mut buffers = DccBuffers::default();
+            let steps = trace.json["steps"].as_array().unwrap();
+            let mut worst_q = 0.0f32;
+            let mut worst_h = 0.0f32;
+            for (t, step) in steps.iter().enumerate() {
+                let positions = cells(&step["positions"]);
+                let n = positions.len();
+                let obs = observations(step);
+                assert_eq!(
+                    obs.len(),
+                    n * 6 * CELLS,
+                    "{name}: step {t} observation size"
                 );
+                let last: Vec<Option<Action>> = step["last_action"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|a| a.as_u64().map(|a| Action::from_index(a as usize).unwrap()))
+                    .collect();
+                let hidden = if step["hidden_in"].is_null() {
+                    vec![0.0; n * 256]
+                } else {
+                    floats(&step["hidden_in"])
+                };
+                let (offsets, neighbours) = neighbour_lists(&positions, 4);
+                let input = StepInput {
+                    observations: &obs,
+                    positions: &positions,
+                    neighbour_offsets: &offsets,
+                    neighbours: &neighbours,
+                    last_actions: &last,
+                    hidden: &hidden,
+                };
+                net.step(
+                    &input,
+                    CommunicationScope::Causal,
+                    &Parallelism::serial(),
+                    &mut buffers,
+                );
+                assert_eq!(
+                    buffers.pairs,
+                    mask_pairs(step),
+                    "{name}: communication mask at step {t}"
+                );
+                let want_q = floats(&step["q_values"]);
+                for (k, (a, b)) in buffers.q.iter().zip(&want_q).enumerate() {
+                    let d = (a - b).abs();
+                    worst_q = worst_q.max(d);
+                    assert!(
+                        d <= 1e-4,
+                        "{name}: step {t} agent {} Q[{}] = {a}, reference {b}",
+                        k / 5,
+                        k % 5
+                    );
+                }
+                let want_h = floats(&step["hidden_out"]);
+                for (a, b) in buffers.hidden.iter().zip(&want_h) {
+                    worst_h = worst_h.max((a - b).abs());
+                }
+                let want_actions: Vec<u8> = actions(&step["actions"])
+                    .iter()
+                    .map(|a| a.index() as u8)
+                    .collect();
+                assert_eq!(buffers.greedy, want_actions, "{name}: actions at step {t}");
             }
-            let want_h = floats(&step["hidden_out"]);
-            for (a, b) in buffers.hidden.iter().zip(&want_h) {
-                worst_h = worst_h.max((a - b).abs());
-            }
-            let want_actions: Vec<u8> = actions(&step["actions"])
-                .iter()
-                .map(|a| a.index() as u8)
-                .collect();
-            assert_eq!(buffers.greedy, want_actions, "{name}: actions at step {t}");
+            assert!(worst_h <= 1e-4, "{name}: hidden state differs by {worst_h}");
+            eprintln!(
+                "{name}: {} steps, max |ΔQ| = {worst_q:.2e}, max |Δh| = {worst_h:.2e}",
+                steps.len()
+            );
         }
-        assert!(worst_h <= 1e-4, "{name}: hidden state differs by {worst_h}");
-        eprintln!(
-            "{name}: {} steps, max |ΔQ| = {worst_q:.2e}, max |Δh| = {worst_h:.2e}",
-            steps.len()
-        );
     }
 }
 

@@ -17,7 +17,7 @@ pub mod policy;
 pub mod weights;
 
 pub use architecture::DccArchitecture;
-pub use network::{DccBuffers, DccNetwork, StepInput};
+pub use network::{Counterfactuals, DccBuffers, DccNetwork, StepInput};
 pub use policy::{
     DccPlugin, DccPolicy, DccRuntime, DccSettings, HiddenState, default_weights_path,
 };

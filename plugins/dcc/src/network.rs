@@ -9,8 +9,8 @@ use panofleet_systems::communication::{
     BROADCAST_LIMIT, CommunicationScope, Round, causal_requests, nearest_requests,
 };
 use panofleet_systems::inference::{
-    Activation, Conv2d, ConvStack, GruCell, InferenceError, LayerNorm, Linear, argmax,
-    attend_senders, with_scratch,
+    Activation, Conv2d, ConvStack, EditCache, GruCell, InferenceError, InputEdit, LayerNorm,
+    Linear, argmax, attend_senders, with_scratch,
 };
 
 use crate::architecture::*;
@@ -53,10 +53,22 @@ struct CommLayer {
     update: GruCell,
 }
 
+/// How the counterfactual copies of the decision causal unit are encoded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Counterfactuals {
+    /// As deltas from the agent's own encoding, confined to the pixels the removed neighbour
+    /// can reach ([`ConvStack::forward_with_edits`]); equal to `Full` up to float rounding.
+    #[default]
+    Delta,
+    /// Each copy materialised and run through the whole encoder (the reference's way).
+    Full,
+}
+
 /// The network, ready to run.
 #[derive(Clone, Debug)]
 pub struct DccNetwork {
     architecture: DccArchitecture,
+    counterfactuals: Counterfactuals,
     encoder: ConvStack,
     /// W_ih on the encoder output, with b_ih.
     recurrent_latent: Linear,
@@ -108,6 +120,10 @@ pub struct DccBuffers {
     updated: Vec<f32>,
     gates: Vec<f32>,
     scores: Vec<f32>,
+    edits: Vec<InputEdit>,
+    own_latent: Vec<f32>,
+    edit_latent: Vec<f32>,
+    edit_cache: EditCache,
 }
 
 impl DccBuffers {
@@ -348,7 +364,13 @@ impl DccNetwork {
                 HIDDEN,
             )?,
             architecture: arch,
+            counterfactuals: Counterfactuals::default(),
         })
+    }
+
+    /// Chooses how counterfactual copies are encoded (default [`Counterfactuals::Delta`]).
+    pub fn set_counterfactuals(&mut self, mode: Counterfactuals) {
+        self.counterfactuals = mode;
     }
 
     /// The architecture.
@@ -427,30 +449,75 @@ impl DccNetwork {
             }
         }
         let samples = b.sample_agent.len();
-        b.observations.resize(samples * obs_len, 0.0);
-        for i in 0..n {
-            let own = &input.observations[i * obs_len..(i + 1) * obs_len];
-            let s0 = b.own_sample[i];
-            b.observations[s0 * obs_len..(s0 + 1) * obs_len].copy_from_slice(own);
-            if !causal {
-                continue;
-            }
-            let p = input.positions[i];
-            let first = input.neighbour_offsets[i] as usize;
-            let last = input.neighbour_offsets[i + 1] as usize;
-            for (k, &j) in input.neighbours[first..last].iter().enumerate() {
-                let s = s0 + 1 + k;
-                let dst = &mut b.observations[s * obs_len..(s + 1) * obs_len];
-                dst.copy_from_slice(own);
-                let q = input.positions[j as usize];
-                let (wr, wc) = (q.row - p.row + radius, q.col - p.col + radius);
-                debug_assert!(wr >= 0 && wc >= 0 && (wr as usize) < l && (wc as usize) < l);
-                dst[wr as usize * l + wc as usize] = 0.0;
-            }
-        }
         b.latent.resize(samples * HIDDEN, 0.0);
-        self.encoder
-            .forward(&b.observations, samples, &mut b.latent, parallelism);
+        if causal && self.counterfactuals == Counterfactuals::Delta {
+            b.edits.clear();
+            for i in 0..n {
+                let p = input.positions[i];
+                let (first, last) = (
+                    input.neighbour_offsets[i] as usize,
+                    input.neighbour_offsets[i + 1] as usize,
+                );
+                for &j in &input.neighbours[first..last] {
+                    let q = input.positions[j as usize];
+                    let (wr, wc) = (q.row - p.row + radius, q.col - p.col + radius);
+                    debug_assert!(wr >= 0 && wc >= 0 && (wr as usize) < l && (wc as usize) < l);
+                    b.edits.push(InputEdit {
+                        sample: i as u32,
+                        channel: 0,
+                        row: wr as u16,
+                        col: wc as u16,
+                        value: 0.0,
+                    });
+                }
+            }
+            b.own_latent.resize(n * HIDDEN, 0.0);
+            b.edit_latent.resize(b.edits.len() * HIDDEN, 0.0);
+            self.encoder.forward_with_edits(
+                input.observations,
+                n,
+                &b.edits,
+                &mut b.own_latent,
+                &mut b.edit_latent,
+                &mut b.edit_cache,
+                parallelism,
+            );
+            // Sample order: each agent's own encoding, then its copies (edits are in the same order).
+            let mut e = 0;
+            for i in 0..n {
+                let s0 = b.own_sample[i];
+                b.latent[s0 * HIDDEN..(s0 + 1) * HIDDEN]
+                    .copy_from_slice(&b.own_latent[i * HIDDEN..(i + 1) * HIDDEN]);
+                let count = (input.neighbour_offsets[i + 1] - input.neighbour_offsets[i]) as usize;
+                b.latent[(s0 + 1) * HIDDEN..(s0 + 1 + count) * HIDDEN]
+                    .copy_from_slice(&b.edit_latent[e * HIDDEN..(e + count) * HIDDEN]);
+                e += count;
+            }
+        } else {
+            b.observations.resize(samples * obs_len, 0.0);
+            for i in 0..n {
+                let own = &input.observations[i * obs_len..(i + 1) * obs_len];
+                let s0 = b.own_sample[i];
+                b.observations[s0 * obs_len..(s0 + 1) * obs_len].copy_from_slice(own);
+                if !causal {
+                    continue;
+                }
+                let p = input.positions[i];
+                let first = input.neighbour_offsets[i] as usize;
+                let last = input.neighbour_offsets[i + 1] as usize;
+                for (k, &j) in input.neighbours[first..last].iter().enumerate() {
+                    let s = s0 + 1 + k;
+                    let dst = &mut b.observations[s * obs_len..(s + 1) * obs_len];
+                    dst.copy_from_slice(own);
+                    let q = input.positions[j as usize];
+                    let (wr, wc) = (q.row - p.row + radius, q.col - p.col + radius);
+                    debug_assert!(wr >= 0 && wc >= 0 && (wr as usize) < l && (wc as usize) < l);
+                    dst[wr as usize * l + wc as usize] = 0.0;
+                }
+            }
+            self.encoder
+                .forward(&b.observations, samples, &mut b.latent, parallelism);
+        }
         // W_hh h + b_hh is shared by an agent's copies: once per agent.
         let gates = 3 * HIDDEN;
         b.hidden_gates.resize(n * gates, 0.0);

@@ -13,6 +13,22 @@ pub enum Activation {
 }
 
 impl Activation {
+    /// The activation of one value.
+    #[inline]
+    pub fn of(self, v: f32) -> f32 {
+        match self {
+            Activation::Identity => v,
+            Activation::LeakyRelu(slope) => {
+                if v < 0.0 {
+                    v * slope
+                } else {
+                    v
+                }
+            }
+            Activation::Relu => v.max(0.0),
+        }
+    }
+
     /// Applies the activation in place.
     #[inline]
     pub fn apply(self, x: &mut [f32]) {

@@ -95,9 +95,34 @@ impl Conv2d {
         samples * o * o * self.kernel * self.kernel * self.in_channels
     }
 
+    /// The activation applied after the convolution.
+    pub fn activation(&self) -> Activation {
+        self.activation
+    }
+
+    /// The weights of kernel tap `tap` (= ky·k + kx): `[in × out]`, row-major.
+    pub fn tap_weights(&self, tap: usize) -> &[f32] {
+        let n = self.in_channels * self.out_channels;
+        &self.weight_kn[tap * n..(tap + 1) * n]
+    }
+
     /// Convolves `samples` HWC inputs of side `side` (`input`: `[samples × side × side × in]`)
     /// into `out` (`[samples × o × o × out]`, o = `out_side(side)`), using `im2col` as scratch.
     pub fn forward(
+        &self,
+        input: &[f32],
+        side: usize,
+        samples: usize,
+        im2col: &mut Vec<f32>,
+        out: &mut [f32],
+    ) {
+        self.forward_linear(input, side, samples, im2col, out);
+        let rows = samples * self.out_side(side) * self.out_side(side);
+        self.activation.apply(&mut out[..rows * self.out_channels]);
+    }
+
+    /// As [`Conv2d::forward`] without the activation (pre-activations out).
+    pub fn forward_linear(
         &self,
         input: &[f32],
         side: usize,
@@ -145,7 +170,6 @@ impl Conv2d {
             MatRef::row_major(&self.weight_kn, depth, cout),
             true,
         );
-        self.activation.apply(&mut out[..rows * cout]);
     }
 }
 

@@ -31,7 +31,7 @@ pub use gru::GruCell;
 pub use linear::Linear;
 pub use norm::LayerNorm;
 pub use scratch::with_scratch;
-pub use stack::ConvStack;
+pub use stack::{ConvStack, EditCache, InputEdit};
 
 /// A layer that cannot be built from the tensors given.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -86,6 +86,27 @@ struct Chart {
     unit_interval: bool,
 }
 
+/// Line colours: ten well-separated hues (the common "category 10" set), then plotters'
+/// 99-colour palette.
+fn series_color(i: usize) -> RGBAColor {
+    const CATEGORY10: [(u8, u8, u8); 10] = [
+        (0x1f, 0x77, 0xb4),
+        (0xff, 0x7f, 0x0e),
+        (0x2c, 0xa0, 0x2c),
+        (0xd6, 0x27, 0x28),
+        (0x94, 0x67, 0xbd),
+        (0x8c, 0x56, 0x4b),
+        (0xe3, 0x77, 0xc2),
+        (0x7f, 0x7f, 0x7f),
+        (0xbc, 0xbd, 0x22),
+        (0x17, 0xbe, 0xcf),
+    ];
+    match CATEGORY10.get(i) {
+        Some(&(r, g, b)) => RGBColor(r, g, b).to_rgba(),
+        None => Palette99::pick(i).to_rgba(),
+    }
+}
+
 fn ensure_font() -> Result<(), String> {
     static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
     REGISTERED
@@ -144,7 +165,7 @@ where
         .draw()
         .map_err(e)?;
     for (i, (name, points)) in c.series.iter().enumerate() {
-        let color = Palette99::pick(i).to_rgba();
+        let color = series_color(i);
         let data: Vec<(f64, f64)> = points.iter().map(|(x, y)| (*x as f64, *y)).collect();
         chart
             .draw_series(LineSeries::new(data.clone(), color.stroke_width(2)))

@@ -15,6 +15,7 @@
 pub mod bench;
 pub mod cli;
 
+pub use panofleet_capture as capture;
 pub use panofleet_engine as engine;
 pub use panofleet_systems as systems;
 pub use panofleet_thetaimu as thetaimu;
@@ -62,12 +63,14 @@ impl Plugin for BuiltinPolicies {
 /// |---|---|
 /// | [`panofleet_systems::CorePlugins`] | observation, movement, metrics |
 /// | [`BuiltinPolicies`] | the policies scenes can name |
+/// | [`panofleet_capture::CapturePlugin`] | the scene's 360° and perspective cameras (Sense360) |
 pub struct DefaultPlugins;
 
 impl PluginGroup for DefaultPlugins {
     fn plugins(self) -> Vec<Box<dyn Plugin>> {
         let mut v = panofleet_systems::CorePlugins.plugins();
         v.push(Box::new(BuiltinPolicies));
+        v.push(Box::new(panofleet_capture::CapturePlugin));
         v
     }
 }

@@ -2,6 +2,7 @@
 //! schedule and its system sets, the `Plugin` trait and the `Sim` builder, seeded random
 //! streams, scene files and map sources. It holds no policy and no rendering.
 
+pub mod camera;
 pub mod components;
 pub mod distance;
 pub mod grid;

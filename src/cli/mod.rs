@@ -2,6 +2,7 @@
 //! each). It lives in the library so that tests can run it in-process via [`run_with_args`].
 
 mod bench;
+mod capture;
 mod inspect;
 mod merge;
 mod run;
@@ -23,6 +24,9 @@ enum Command {
     /// Run a benchmark sweep (policies × FOVs × agents × instances) and write records,
     /// summaries and plots; a rerun resumes.
     Bench(bench::BenchArgs),
+    /// Run a scene and write its cameras' ERP frames, perspective views, depth, labels and
+    /// poses (ScanNet/Atlas, nerfstudio, TUM, stella_vslam) and the ground-truth mesh.
+    Capture(capture::CaptureArgs),
     /// Join bench folders (the shards of a job array) into one.
     Merge(merge::MergeArgs),
     /// Summarise a Theta-IMU recording (video_meta.pb3): counts, rates, time span, gaps;
@@ -50,6 +54,9 @@ pub enum CliError {
     /// A benchmark sweep or merge failed.
     #[error("{0}")]
     Bench(#[from] crate::bench::BenchError),
+    /// A capture failed.
+    #[error("{0}")]
+    Capture(#[from] panofleet_capture::session::CaptureError),
 }
 
 /// Runs the command line with the process's arguments; errors are printed, exit code 2.
@@ -84,6 +91,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Run(args) => run::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Capture(args) => capture::run(args),
         Command::Merge(args) => merge::run(args),
         Command::Inspect(args) => inspect::run(args),
     }

@@ -111,6 +111,7 @@ impl Scene {
             obstacles: Vec::new(),
             physics: Default::default(),
             imus: Vec::new(),
+            cameras: Vec::new(),
             source: SceneSource::default(),
         }
     }

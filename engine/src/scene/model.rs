@@ -62,6 +62,9 @@ pub struct Scene {
     /// IMUs mounted on agents (presets with overrides); see docs/imu.md.
     #[serde(default)]
     pub imus: Vec<crate::imu::ImuSpec>,
+    /// 360° and perspective cameras, mounted on agents or on stands; see docs/capture.md.
+    #[serde(default)]
+    pub cameras: Vec<crate::camera::CameraSpec>,
     /// Where the scene came from (set by the loader).
     #[serde(skip)]
     pub source: SceneSource,

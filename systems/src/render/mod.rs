@@ -1,3 +1,32 @@
-//! Rendering: the top-down view of the grid (thesis Figure 2.1 style).
+//! Rendering: the top-down view of the grid (thesis Figure 2.1 style), and the 3D scene
+//! seen by 360° and perspective cameras (thesis chapter 3): the extruded world, materials
+//! and lighting, ERP and pinhole ray casting (RGB + depth + labels), ERP → perspective views
+//! (§3.3.1), view poses (§3.3.3) and the ground-truth mesh and points.
+//!
+//! | module | what |
+//! |---|---|
+//! | [`topdown`] | 2D grid pictures (PNG / GIF) |
+//! | [`geometry`] | the world extruded to 3D and the exact 2.5D ray traversal |
+//! | [`material`] | procedural and image materials, ceiling lights |
+//! | [`raycast`] | ERP and level pinhole frames: RGB, depth, labels in one pass |
+//! | [`reproject`] | ERP → perspective views with cached sampling maps |
+//! | [`pose`] | camera-to-world poses (OpenCV axes), intrinsics, TUM/OpenGL conversions |
+//! | [`mesh`] | ground-truth triangle mesh, sampled points, PLY |
+//! | [`label`] | semantic labels |
 
+pub mod geometry;
+pub mod label;
+pub mod material;
+pub mod mesh;
+pub mod pose;
+pub mod raycast;
+pub mod reproject;
 pub mod topdown;
+
+pub use geometry::{Footprint, SceneGeometry, Solid};
+pub use label::SemanticLabel;
+pub use material::{Shader, Surface, TextureLibrary};
+pub use mesh::{PointCloud, TriangleMesh};
+pub use pose::{CameraPose, PinholeIntrinsics};
+pub use raycast::{RenderContext, RenderedImage, render_erp, render_pinhole};
+pub use reproject::{SamplingMap, SamplingMapCache, ViewPlan};

@@ -1,0 +1,379 @@
+//! A whole capture run (`panofleet capture`): runs the scene tick by tick (robots move by
+//! their policy), writes every captured frame, the per-sequence trajectory, transforms and
+//! camera files, the ground-truth mesh and points, and a manifest (`capture.json`).
+//! An interrupted capture resumes: the sim is re-run deterministically, frames already on
+//! disk are not rendered again, and the aggregate files are rewritten.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use bevy_ecs::entity::Entity;
+use panofleet_engine::camera::{
+    Camera360, CameraId, CameraName, CaptureSchedule, PerspectiveCamera,
+};
+use panofleet_engine::io::write_atomic;
+use panofleet_engine::prelude::*;
+use panofleet_systems::render::{SemanticLabel, TriangleMesh};
+use serde_json::json;
+
+use crate::export::{CameraInfo, CaptureWriter, ExportError, WriteOptions, write_text};
+use crate::{CaptureConfig, CaptureOutbox, CaptureRig};
+
+/// Name of the manifest in the output root.
+pub const MANIFEST: &str = "capture.json";
+
+/// Errors of a capture run.
+#[derive(Debug, thiserror::Error)]
+pub enum CaptureError {
+    /// The scene has no cameras.
+    #[error(
+        "{scene}: the scene has no cameras, so there is nothing to capture; add e.g. `cameras: [(mount: Agent(0))]` (see docs/capture.md)"
+    )]
+    NoCameras {
+        /// The scene.
+        scene: String,
+    },
+    /// The output folder holds something else.
+    #[error("{}: the output folder is not empty; choose an empty folder, or pass --resume to continue the capture written there", path.display())]
+    OutNotEmpty {
+        /// The folder.
+        path: PathBuf,
+    },
+    /// A resume does not match what is on disk.
+    #[error("{}: cannot resume: {reason}; use a new output folder", path.display())]
+    Resume {
+        /// The manifest.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// Writing failed.
+    #[error(transparent)]
+    Export(#[from] ExportError),
+}
+
+/// How to capture.
+#[derive(Clone, Debug)]
+pub struct CaptureOptions {
+    /// Output root.
+    pub out: PathBuf,
+    /// What to write.
+    pub write: WriteOptions,
+    /// Continue the capture in `out` (same scene and options) instead of refusing a
+    /// non-empty folder.
+    pub resume: bool,
+    /// Ground-truth point density, points per square metre (`None`: no ground truth).
+    pub ground_truth_density: Option<f64>,
+    /// Identifies the scene and options; a resume must match it.
+    pub fingerprint: u64,
+}
+
+/// Progress after a tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CaptureProgress {
+    /// Ticks run.
+    pub tick: u32,
+    /// The episode's tick limit.
+    pub max_ticks: u32,
+    /// Frames written so far.
+    pub written: u64,
+    /// Frames found on disk (resume).
+    pub skipped: u64,
+}
+
+/// What a capture produced.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CaptureSummary {
+    /// Ticks run.
+    pub ticks: u32,
+    /// Frames per camera name.
+    pub frames: BTreeMap<String, u32>,
+    /// Frames written in this run.
+    pub written: u64,
+    /// Frames that were already on disk.
+    pub skipped: u64,
+    /// Sequence folders (relative to the root).
+    pub sequences: Vec<String>,
+    /// Whether the episode was solved.
+    pub solved: bool,
+}
+
+/// 64-bit FNV-1a of some bytes (fingerprints).
+pub fn fingerprint(parts: &[&[u8]]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for p in parts {
+        for &b in p.iter().chain(&[0xffu8]) {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0000_0100_0000_01B3);
+        }
+    }
+    h
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ExportError + '_ {
+    move |source| ExportError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Runs `sim` to the end of its episode, writing every capture under `options.out`;
+/// `progress` is called after every tick.
+pub fn run_capture(
+    sim: &mut Sim,
+    scene: &Scene,
+    options: &CaptureOptions,
+    progress: &mut dyn FnMut(&CaptureProgress),
+) -> Result<CaptureSummary, CaptureError> {
+    let scene_name = scene
+        .source
+        .path
+        .as_ref()
+        .map_or_else(|| scene.name.clone(), |p| p.display().to_string());
+    if sim.world().get_resource::<CaptureRig>().is_none() {
+        return Err(CaptureError::NoCameras { scene: scene_name });
+    }
+    let out = &options.out;
+    let manifest_path = out.join(MANIFEST);
+    let non_empty = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_some());
+    let mut resumed_complete: BTreeMap<String, u32> = BTreeMap::new();
+    if non_empty {
+        if !options.resume {
+            return Err(CaptureError::OutNotEmpty { path: out.clone() });
+        }
+        let text = std::fs::read_to_string(&manifest_path).map_err(|e| CaptureError::Resume {
+            path: manifest_path.clone(),
+            reason: format!("no readable manifest ({e})"),
+        })?;
+        let m: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| CaptureError::Resume {
+                path: manifest_path.clone(),
+                reason: format!("the manifest is not valid JSON ({e})"),
+            })?;
+        if m["fingerprint"].as_str() != Some(&format!("{:016x}", options.fingerprint)) {
+            return Err(CaptureError::Resume {
+                path: manifest_path.clone(),
+                reason: "it was written for another scene, seed or set of options".into(),
+            });
+        }
+        if let Some(c) = m["frames"].as_object() {
+            for (k, v) in c {
+                resumed_complete.insert(k.clone(), v.as_u64().unwrap_or(0) as u32);
+            }
+        }
+    }
+    std::fs::create_dir_all(out).map_err(io_err(out))?;
+
+    // Cameras, in id order.
+    let tick_seconds = sim.resource::<MotionConfig>().tick_seconds;
+    let mut cams: Vec<(u32, String, CaptureSchedule, bool, bool)> = {
+        let world = sim.world_mut();
+        let mut q = world.query::<(
+            &CameraId,
+            &CameraName,
+            &CaptureSchedule,
+            Option<&Camera360>,
+            Option<&PerspectiveCamera>,
+        )>();
+        q.iter(world)
+            .map(|(id, n, s, e, p)| (id.0, n.0.clone(), *s, e.is_some(), p.is_some()))
+            .collect()
+    };
+    cams.sort_by_key(|c| c.0);
+    let mut writer = CaptureWriter::new(out, options.write);
+    let body_rows = carrier_rows(sim);
+    for (id, name, schedule, _, _) in &cams {
+        let fps = match schedule {
+            CaptureSchedule::FrameRate(hz) => *hz,
+            CaptureSchedule::EveryTicks(k) => 1.0 / (*k as f64 * tick_seconds),
+            CaptureSchedule::EveryMetres(_) => 1.0 / tick_seconds,
+        };
+        writer.register_camera(
+            *id,
+            CameraInfo {
+                name: name.clone(),
+                fps,
+                body_row: body_rows.get(id).copied().flatten(),
+            },
+        );
+    }
+    let max_ticks = sim.resource::<EpisodeConfig>().max_steps;
+    write_manifest(
+        &manifest_path,
+        scene,
+        options,
+        &cams,
+        &BTreeMap::new(),
+        false,
+        0,
+    )?;
+    if let Some(density) = options.ground_truth_density {
+        write_ground_truth(sim, out, density, scene.seed)?;
+    }
+
+    // Frames already complete on disk (resume): probe the first frame that is missing.
+    if !resumed_complete.is_empty() {
+        let mut skip = BTreeMap::new();
+        for (id, name, ..) in &cams {
+            skip.insert(*id, resumed_complete.get(name).copied().unwrap_or(0));
+        }
+        sim.world_mut().resource_mut::<CaptureConfig>().skip_below = skip;
+    }
+    let parallelism = sim.resource::<Parallelism>().clone();
+    let mut frames: BTreeMap<String, u32> = cams.iter().map(|c| (c.1.clone(), 0)).collect();
+    let mut ticks = 0;
+    while sim.tick() {
+        ticks += 1;
+        let captured = std::mem::take(&mut sim.world_mut().resource_mut::<CaptureOutbox>().frames);
+        for f in &captured {
+            if f.image.is_none() && !writer.frame_on_disk(f) {
+                return Err(CaptureError::Resume {
+                    path: manifest_path.clone(),
+                    reason: format!(
+                        "frame {} of camera {} is recorded as done but its files are missing",
+                        f.frame, f.camera_name
+                    ),
+                });
+            }
+            writer.write(f, &parallelism)?;
+            *frames.entry(f.camera_name.clone()).or_default() += 1;
+        }
+        if !captured.is_empty() {
+            // Keep the manifest's "frames done" current, so an interruption resumes here.
+            write_manifest(&manifest_path, scene, options, &cams, &frames, false, ticks)?;
+        }
+        progress(&CaptureProgress {
+            tick: ticks,
+            max_ticks,
+            written: writer.written,
+            skipped: writer.skipped,
+        });
+    }
+    writer.finish()?;
+    write_manifest(&manifest_path, scene, options, &cams, &frames, true, ticks)?;
+    Ok(CaptureSummary {
+        ticks,
+        frames,
+        written: writer.written,
+        skipped: writer.skipped,
+        sequences: writer.sequences().map(|s| s.rel.clone()).collect(),
+        solved: sim.episode().solved,
+    })
+}
+
+/// For each mounted 360° camera above its carrier's body: the first ERP row that sees the
+/// body (its top rim, from the farthest point of the disc).
+fn carrier_rows(sim: &mut Sim) -> BTreeMap<u32, Option<u32>> {
+    let world = sim.world_mut();
+    let bodies: BTreeMap<Entity, RobotBody> = world
+        .query::<(Entity, &RobotBody)>()
+        .iter(world)
+        .map(|(e, b)| (e, *b))
+        .collect();
+    let mut q = world.query::<(
+        &CameraId,
+        &MountPose,
+        Option<&MountedOn>,
+        Option<&Camera360>,
+    )>();
+    q.iter(world)
+        .map(|(id, mount, on, erp)| {
+            let row = (|| {
+                let erp = erp?;
+                let body = bodies.get(&on?.0)?;
+                let z = mount.offset.z - body.height;
+                let reach = body.radius + mount.offset.truncate().length();
+                if z <= 0.0 || mount.offset.truncate().length() >= body.radius {
+                    return None;
+                }
+                let lat = -(z / reach).atan();
+                let row = ((0.5 - lat / std::f32::consts::PI) * erp.height as f32).floor();
+                Some((row as u32).min(erp.height - 1))
+            })();
+            (id.0, row)
+        })
+        .collect()
+}
+
+fn write_ground_truth(sim: &Sim, out: &Path, density: f64, seed: u64) -> Result<(), ExportError> {
+    let rig = sim.resource::<CaptureRig>();
+    let mesh = TriangleMesh::of_scene(&rig.geometry);
+    let points = mesh.sample_points(&rig.geometry, &rig.shader, density, seed);
+    let dir = out.join("ground_truth");
+    let mesh_path = dir.join("mesh.ply");
+    write_atomic(&mesh_path, |w| mesh.write_ply(&rig.shader, w)).map_err(io_err(&mesh_path))?;
+    let pts_path = dir.join("points.ply");
+    write_atomic(&pts_path, |w| points.write_ply(w)).map_err(io_err(&pts_path))?;
+    write_text(
+        &dir.join("README.txt"),
+        &format!(
+            "Ground truth of the static scene (metres, world frame: x east, y north, z up).\n\
+             mesh.ply: {} triangles, {:.2} m² (floor under furniture included).\n\
+             points.ply: {} points, {density} per m² on average, hidden points removed.\n\
+             Robots and camera operators are not in the ground truth (they move).\n",
+            mesh.triangles.len(),
+            mesh.area(),
+            points.len()
+        ),
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_manifest(
+    path: &Path,
+    scene: &Scene,
+    options: &CaptureOptions,
+    cams: &[(u32, String, CaptureSchedule, bool, bool)],
+    frames: &BTreeMap<String, u32>,
+    complete: bool,
+    ticks: u32,
+) -> Result<(), ExportError> {
+    let cameras: Vec<serde_json::Value> = cams
+        .iter()
+        .map(|(id, name, schedule, erp, _)| {
+            json!({
+                "id": id,
+                "name": name,
+                "kind": if *erp { "erp" } else { "pinhole" },
+                "schedule": format!("{schedule:?}"),
+            })
+        })
+        .collect();
+    let labels: serde_json::Map<String, serde_json::Value> = SemanticLabel::ALL
+        .iter()
+        .map(|l| {
+            (
+                l.name().to_string(),
+                json!({"value": *l as u8, "colour": l.colour()}),
+            )
+        })
+        .collect();
+    let m = json!({
+        "format": "panofleet capture v1",
+        "scene": scene.source.path.as_ref().map(|p| p.display().to_string()),
+        "scene_name": scene.name,
+        "seed": scene.seed,
+        "fingerprint": format!("{:016x}", options.fingerprint),
+        "complete": complete,
+        "ticks": ticks,
+        "cameras": cameras,
+        "frames": frames,
+        "labels": labels,
+        "ground_truth": options.ground_truth_density.map(|d| json!({
+            "mesh": "ground_truth/mesh.ply", "points": "ground_truth/points.ply", "density_per_m2": d
+        })),
+        "conventions": {
+            "world": "metres; x east (map column direction), y north (up the map), z up",
+            "pose": "pose/*.txt: camera-to-world 4x4, OpenCV camera axes (x right, y down, z forward); ERP: z is the centre column",
+            "erp": "column c looks at longitude ((c + 0.5) / W - 0.5) * 360 deg, positive to the right; row r at latitude (0.5 - (r + 0.5) / H) * 180 deg",
+            "depth": "16-bit PNG, millimetres, 0 = no measurement; ERP: range along the ray; perspective: z-depth",
+            "intrinsics": "intrinsics.txt: OpenCV pixel centres at integers, fx = (W - 1) / (2 tan(FOV/2)), cx = (W - 1) / 2; transforms.json uses nerfstudio's +0.5 pixel centres (cx = W / 2) and OpenGL axes",
+            "views": "views/%08d = ERP frame * number_of_views + view index (frames.csv lists them)",
+        },
+        "write": {
+            "erp": options.write.erp, "views": options.write.views,
+            "labels": options.write.labels, "jpeg_quality": options.write.jpeg_quality,
+        },
+    });
+    write_text(path, &serde_json::to_string_pretty(&m).expect("json"))
+}

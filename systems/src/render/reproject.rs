@@ -1,0 +1,654 @@
+//! ERP → perspective views (thesis §3.3.1, eqs. 3.1–3.8; py360convert's `e2p`/`e2c`): the
+//! tangent-plane grid of the view's field of view, rotated by the view's pitch and yaw,
+//! turned into latitude/longitude and then ERP pixel coordinates, sampled bilinearly with
+//! horizontal wrap and py360convert's pole padding (the row beyond a pole is the edge row
+//! turned by 180°). The coordinates are computed once per (ERP size, view) into a
+//! [`SamplingMap`] of fixed-point taps (1/256 pixel) and reused for every frame.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use glam::{DMat3, DVec3};
+use panofleet_engine::camera::ViewSpec;
+use panofleet_engine::resources::Parallelism;
+
+use super::pose::{PinholeIntrinsics, view_rotation};
+use super::raycast::RenderedImage;
+
+/// Marks a tap whose four neighbours are not in the plain 2×2 layout (seam or pole).
+const SEAM: u32 = 1 << 31;
+/// Output rows per parallel chunk.
+const ROWS_PER_CHUNK: usize = 16;
+
+/// Precomputed bilinear taps from one view into ERP frames of one size.
+#[derive(Clone, Debug)]
+pub struct SamplingMap {
+    /// ERP width, pixels.
+    pub erp_width: u32,
+    /// ERP height, pixels.
+    pub erp_height: u32,
+    /// View intrinsics (output size).
+    pub intrinsics: PinholeIntrinsics,
+    /// Per output pixel: ERP index of the top-left tap, or `SEAM | i` (see `seams`).
+    base: Vec<u32>,
+    /// Per output pixel: x fraction | y fraction << 8, in 1/256 pixel.
+    frac: Vec<u16>,
+    /// ERP indices of the four taps (top-left, top-right, bottom-left, bottom-right) of
+    /// pixels across the ±180° seam or a pole.
+    seams: Vec<[u32; 4]>,
+    /// Per output pixel: the ERP column of the top-left tap (0..W).
+    col: Vec<u16>,
+    /// Per output pixel: the nearest ERP pixel (labels).
+    nearest: Vec<u32>,
+    /// Per output pixel: z-depth per metre of range (cosine to the optical axis).
+    z_per_range: Vec<f32>,
+}
+
+/// ERP pixel coordinates (column, row; pixel centres at integers) of a unit direction in the
+/// ERP camera frame (OpenCV axes: x right, y down, z forward), thesis eqs. 3.5–3.8.
+pub fn erp_coordinates(d: DVec3, erp_width: u32, erp_height: u32) -> (f64, f64) {
+    let lon = d.x.atan2(d.z);
+    let lat = (-d.y).atan2((d.x * d.x + d.z * d.z).sqrt());
+    (
+        (lon / std::f64::consts::TAU + 0.5) * erp_width as f64 - 0.5,
+        (-lat / std::f64::consts::PI + 0.5) * erp_height as f64 - 0.5,
+    )
+}
+
+impl SamplingMap {
+    /// The map of `view` into `erp_width × erp_height` frames.
+    pub fn new(erp_width: u32, erp_height: u32, view: &ViewSpec) -> Self {
+        Self::from_rotation(
+            erp_width,
+            erp_height,
+            &PinholeIntrinsics::of_view(view),
+            view_rotation(view.yaw as f64, view.pitch as f64),
+        )
+    }
+
+    /// The map of a pinhole with `intrinsics` whose camera frame is `rotation` in the ERP's
+    /// camera frame.
+    pub fn from_rotation(
+        erp_width: u32,
+        erp_height: u32,
+        intrinsics: &PinholeIntrinsics,
+        rotation: DMat3,
+    ) -> Self {
+        let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
+        let n = w * h;
+        let mut map = Self {
+            erp_width,
+            erp_height,
+            intrinsics: *intrinsics,
+            base: Vec::with_capacity(n),
+            frac: Vec::with_capacity(n),
+            seams: Vec::new(),
+            col: Vec::with_capacity(n),
+            nearest: Vec::with_capacity(n),
+            z_per_range: Vec::with_capacity(n),
+        };
+        let (ew, eh) = (erp_width as i64, erp_height as i64);
+        let index = |x: i64, y: i64| -> u32 {
+            let x = x.rem_euclid(ew);
+            let (x, y) = if y < 0 {
+                ((x - ew / 2).rem_euclid(ew), 0)
+            } else if y >= eh {
+                ((x - ew / 2).rem_euclid(ew), eh - 1)
+            } else {
+                (x, y)
+            };
+            (y * ew + x) as u32
+        };
+        for j in 0..h {
+            for i in 0..w {
+                let cam = DVec3::new(
+                    (i as f64 - intrinsics.cx) / intrinsics.fx,
+                    (j as f64 - intrinsics.cy) / intrinsics.fy,
+                    1.0,
+                );
+                let d = rotation * cam;
+                let (cx, cy) = erp_coordinates(d, erp_width, erp_height);
+                let qx = (cx * 256.0).round() as i64;
+                let qy = (cy * 256.0).round() as i64;
+                let (x0, y0) = (qx.div_euclid(256), qy.div_euclid(256));
+                let (fx, fy) = (qx.rem_euclid(256) as u16, qy.rem_euclid(256) as u16);
+                if x0 >= 0 && x0 + 1 < ew && y0 >= 0 && y0 + 1 < eh {
+                    map.base.push((y0 * ew + x0) as u32);
+                } else {
+                    map.base.push(SEAM | map.seams.len() as u32);
+                    map.seams.push([
+                        index(x0, y0),
+                        index(x0 + 1, y0),
+                        index(x0, y0 + 1),
+                        index(x0 + 1, y0 + 1),
+                    ]);
+                }
+                map.frac.push(fx | fy << 8);
+                map.col.push(x0.rem_euclid(ew) as u16);
+                map.nearest
+                    .push(index(cx.round() as i64, cy.round() as i64));
+                map.z_per_range.push((1.0 / cam.length()) as f32);
+            }
+        }
+        map
+    }
+
+    /// Output width, pixels.
+    pub fn width(&self) -> u32 {
+        self.intrinsics.width
+    }
+
+    /// Output height, pixels.
+    pub fn height(&self) -> u32 {
+        self.intrinsics.height
+    }
+
+    #[inline]
+    fn taps(&self, k: usize) -> [usize; 4] {
+        let b = self.base[k];
+        if b & SEAM == 0 {
+            let i = b as usize;
+            let ew = self.erp_width as usize;
+            [i, i + 1, i + ew, i + ew + 1]
+        } else {
+            let s = self.seams[(b & !SEAM) as usize];
+            [s[0] as usize, s[1] as usize, s[2] as usize, s[3] as usize]
+        }
+    }
+
+    #[inline]
+    fn weights(&self, k: usize) -> [u32; 4] {
+        let f = self.frac[k];
+        let (fx, fy) = ((f & 0xff) as u32, (f >> 8) as u32);
+        [
+            (256 - fx) * (256 - fy),
+            fx * (256 - fy),
+            (256 - fx) * fy,
+            fx * fy,
+        ]
+    }
+
+    /// Bilinear RGB: `erp` is `erp_width × erp_height × 3` bytes; `out` gets
+    /// `width × height × 3`.
+    pub fn sample_rgb(&self, erp: &[u8], out: &mut [u8], parallelism: &Parallelism) {
+        let w = self.width() as usize;
+        assert_eq!(erp.len(), (self.erp_width * self.erp_height * 3) as usize);
+        assert_eq!(out.len(), w * self.height() as usize * 3);
+        parallelism.for_each_chunk_mut(out, ROWS_PER_CHUNK * w * 3, |ci, chunk| {
+            self.sample_rgb_from(erp, chunk, ci * ROWS_PER_CHUNK * w);
+        });
+    }
+
+    /// Bilinear RGB of the output pixels `k0..k0 + out.len() / 3`.
+    fn sample_rgb_from(&self, erp: &[u8], out: &mut [u8], k0: usize) {
+        let ew3 = self.erp_width as usize * 3;
+        let n = out.len() / 3;
+        let base = &self.base[k0..k0 + n];
+        let frac = &self.frac[k0..k0 + n];
+        for k in 0..n {
+            let b = base[k];
+            let f = frac[k] as u32;
+            let (fx, fy) = (f & 0xff, f >> 8);
+            let (gx, gy) = (256 - fx, 256 - fy);
+            let px = &mut out[k * 3..k * 3 + 3];
+            if b & SEAM == 0 {
+                let i = b as usize * 3;
+                let top = &erp[i..i + 6];
+                let bottom = &erp[i + ew3..i + ew3 + 6];
+                for ch in 0..3 {
+                    let t = top[ch] as u32 * gx + top[ch + 3] as u32 * fx;
+                    let u = bottom[ch] as u32 * gx + bottom[ch + 3] as u32 * fx;
+                    px[ch] = ((t * gy + u * fy + 32768) >> 16) as u8;
+                }
+            } else {
+                let s = self.seams[(b & !SEAM) as usize];
+                let p = |i: u32| &erp[i as usize * 3..i as usize * 3 + 3];
+                let (a, bb, c, d) = (p(s[0]), p(s[1]), p(s[2]), p(s[3]));
+                for ch in 0..3 {
+                    let t = a[ch] as u32 * gx + bb[ch] as u32 * fx;
+                    let u = c[ch] as u32 * gx + d[ch] as u32 * fx;
+                    px[ch] = ((t * gy + u * fy + 32768) >> 16) as u8;
+                }
+            }
+        }
+    }
+
+    /// ERP pixel index `i` moved right by `shift` columns (wrapping).
+    #[inline]
+    fn shift_index(&self, i: u32, shift: u32) -> usize {
+        if shift == 0 {
+            return i as usize;
+        }
+        let w = self.erp_width;
+        let (row, col) = (i / w, i % w);
+        (row * w + (col + shift) % w) as usize
+    }
+
+    /// The four taps of output pixel `k` in a view turned by `shift` ERP columns.
+    #[inline]
+    fn taps_shifted(&self, k: usize, shift: u32) -> [usize; 4] {
+        let b = self.base[k];
+        let w = self.erp_width as usize;
+        if b & SEAM == 0 {
+            let x0 = self.col[k] as usize;
+            let row = b as usize - x0;
+            let mut x = x0 + shift as usize;
+            if x >= w {
+                x -= w;
+            }
+            let x1 = if x + 1 == w { 0 } else { x + 1 };
+            [row + x, row + x1, row + w + x, row + w + x1]
+        } else {
+            let s = self.seams[(b & !SEAM) as usize];
+            s.map(|t| self.shift_index(t, shift))
+        }
+    }
+
+    /// Bilinear RGB of output pixels `k0..` in a view turned by `shift` ERP columns.
+    fn sample_rgb_shifted(&self, erp: &[u8], out: &mut [u8], k0: usize, shift: u32) {
+        if shift == 0 {
+            return self.sample_rgb_from(erp, out, k0);
+        }
+        let w = self.erp_width as usize;
+        let ew3 = w * 3;
+        let n = out.len() / 3;
+        let base = &self.base[k0..k0 + n];
+        let frac = &self.frac[k0..k0 + n];
+        let col = &self.col[k0..k0 + n];
+        let shift = shift as usize;
+        for k in 0..n {
+            let b = base[k];
+            let f = frac[k] as u32;
+            let (fx, fy) = (f & 0xff, f >> 8);
+            let (gx, gy) = (256 - fx, 256 - fy);
+            let px = &mut out[k * 3..k * 3 + 3];
+            let x0 = col[k] as usize;
+            let mut x = x0 + shift;
+            if x >= w {
+                x -= w;
+            }
+            if b & SEAM == 0 && x + 1 < w {
+                let i = (b as usize - x0 + x) * 3;
+                let top = &erp[i..i + 6];
+                let bottom = &erp[i + ew3..i + ew3 + 6];
+                for ch in 0..3 {
+                    let t = top[ch] as u32 * gx + top[ch + 3] as u32 * fx;
+                    let u = bottom[ch] as u32 * gx + bottom[ch + 3] as u32 * fx;
+                    px[ch] = ((t * gy + u * fy + 32768) >> 16) as u8;
+                }
+            } else {
+                let s = self.taps_shifted(k0 + k, shift as u32);
+                let p = |i: usize| &erp[i * 3..i * 3 + 3];
+                let (a, bb, c, d) = (p(s[0]), p(s[1]), p(s[2]), p(s[3]));
+                for ch in 0..3 {
+                    let t = a[ch] as u32 * gx + bb[ch] as u32 * fx;
+                    let u = c[ch] as u32 * gx + d[ch] as u32 * fx;
+                    px[ch] = ((t * gy + u * fy + 32768) >> 16) as u8;
+                }
+            }
+        }
+    }
+
+    /// Bilinear RGB of several views at once that are this view turned by `shifts[i]` ERP
+    /// columns (the four horizontal views of a W divisible by 4): the map is read once per
+    /// block of rows for all of them.
+    pub fn sample_rgb_turned(
+        &self,
+        erp: &[u8],
+        shifts: &[u32],
+        outs: &mut [&mut [u8]],
+        parallelism: &Parallelism,
+    ) {
+        let w = self.width() as usize;
+        let len = ROWS_PER_CHUNK * w * 3;
+        assert_eq!(erp.len(), (self.erp_width * self.erp_height * 3) as usize);
+        assert_eq!(shifts.len(), outs.len());
+        let chunks = (self.height() as usize).div_ceil(ROWS_PER_CHUNK);
+        let mut parts: Vec<Vec<&mut [u8]>> = (0..chunks).map(|_| Vec::new()).collect();
+        for o in outs.iter_mut() {
+            assert_eq!(o.len(), w * self.height() as usize * 3);
+            for (ci, c) in o.chunks_mut(len).enumerate() {
+                parts[ci].push(c);
+            }
+        }
+        parallelism.for_each_chunk_mut(&mut parts, 1, |ci, part| {
+            for (o, &s) in part[0].iter_mut().zip(shifts) {
+                self.sample_rgb_shifted(erp, o, ci * ROWS_PER_CHUNK * w, s);
+            }
+        });
+    }
+
+    /// Depth (z-depth) and labels of a view turned by `shift` ERP columns; see
+    /// [`SamplingMap::sample_depth`].
+    pub fn sample_depth_labels_turned(
+        &self,
+        erp_range: &[f32],
+        erp_labels: &[u8],
+        shift: u32,
+        depth: &mut [f32],
+        labels: &mut [u8],
+    ) {
+        for k in 0..depth.len() {
+            let t = self.taps_shifted(k, shift);
+            let v = [
+                erp_range[t[0]],
+                erp_range[t[1]],
+                erp_range[t[2]],
+                erp_range[t[3]],
+            ];
+            let near = self.shift_index(self.nearest[k], shift);
+            depth[k] = guarded_bilinear(v, self.weights(k), erp_range[near]) * self.z_per_range[k];
+            labels[k] = erp_labels[near];
+        }
+    }
+
+    /// Bilinear single-channel 8-bit sampling (grey images, masks).
+    pub fn sample_gray(&self, erp: &[u8], out: &mut [u8]) {
+        for (k, o) in out.iter_mut().enumerate() {
+            let t = self.taps(k);
+            let wt = self.weights(k);
+            let acc: u32 = (0..4).map(|i| erp[t[i]] as u32 * wt[i]).sum();
+            *o = ((acc + 32768) >> 16) as u8;
+        }
+    }
+
+    /// Depth of the view from the ERP's range image (metres along the ray): bilinear where
+    /// the four taps lie on one surface, the nearest tap across depth edges (no "flying"
+    /// points between foreground and background), converted to z-depth.
+    pub fn sample_depth(&self, erp_range: &[f32], out: &mut [f32]) {
+        for (k, o) in out.iter_mut().enumerate() {
+            let t = self.taps(k);
+            let v = [
+                erp_range[t[0]],
+                erp_range[t[1]],
+                erp_range[t[2]],
+                erp_range[t[3]],
+            ];
+            let near = erp_range[self.nearest[k] as usize];
+            *o = guarded_bilinear(v, self.weights(k), near) * self.z_per_range[k];
+        }
+    }
+
+    /// Nearest-neighbour sampling (labels).
+    pub fn sample_nearest(&self, erp: &[u8], out: &mut [u8]) {
+        for (o, &i) in out.iter_mut().zip(&self.nearest) {
+            *o = erp[i as usize];
+        }
+    }
+
+    /// The view of a rendered ERP frame: RGB bilinear, depth as z-depth, labels nearest.
+    pub fn view_of(&self, erp: &RenderedImage, parallelism: &Parallelism) -> RenderedImage {
+        assert_eq!((erp.width, erp.height), (self.erp_width, self.erp_height));
+        let mut out = RenderedImage::blank(self.width(), self.height());
+        self.sample_rgb(&erp.rgb, &mut out.rgb, parallelism);
+        self.sample_depth(&erp.depth, &mut out.depth);
+        self.sample_nearest(&erp.labels, &mut out.labels);
+        out
+    }
+}
+
+/// Bilinear interpolation of four ranges where they lie on one surface (spread within 2% +
+/// 1 cm), else `nearest` (no interpolated points between a foreground and a background).
+#[inline]
+fn guarded_bilinear(v: [f32; 4], w: [u32; 4], nearest: f32) -> f32 {
+    let lo = v[0].min(v[1]).min(v[2]).min(v[3]);
+    let hi = v[0].max(v[1]).max(v[2]).max(v[3]);
+    if hi - lo <= 0.02 * lo + 0.01 {
+        (v[0] * w[0] as f32 + v[1] * w[1] as f32 + v[2] * w[2] as f32 + v[3] * w[3] as f32)
+            * (1.0 / 65536.0)
+    } else {
+        nearest
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+struct MapKey {
+    erp: (u32, u32),
+    size: (u32, u32),
+    angles: [u32; 4],
+}
+
+impl MapKey {
+    fn of(erp_width: u32, erp_height: u32, view: &ViewSpec) -> Self {
+        Self {
+            erp: (erp_width, erp_height),
+            size: (view.width, view.height),
+            angles: [
+                view.yaw.to_bits(),
+                view.pitch.to_bits(),
+                view.fov_h.to_bits(),
+                view.fov_v.to_bits(),
+            ],
+        }
+    }
+}
+
+/// How a list of views is sampled: views that differ only by a yaw of whole ERP columns
+/// share one map (the four horizontal views of the thesis), the others have their own.
+#[derive(Clone, Debug)]
+pub struct ViewPlan {
+    /// (map, members as (view index, shift in ERP columns)).
+    groups: Vec<(Arc<SamplingMap>, Vec<(usize, u32)>)>,
+    /// Intrinsics of each view.
+    intrinsics: Vec<PinholeIntrinsics>,
+}
+
+impl ViewPlan {
+    /// Groups `views` for `erp_width × erp_height` frames, building maps through `cache`.
+    fn new(
+        cache: &mut SamplingMapCache,
+        erp_width: u32,
+        erp_height: u32,
+        views: &[ViewSpec],
+    ) -> Self {
+        let mut groups: Vec<(Arc<SamplingMap>, ViewSpec, Vec<(usize, u32)>)> = Vec::new();
+        for (i, v) in views.iter().enumerate() {
+            let member = groups.iter_mut().find_map(|(_, base, members)| {
+                let same = base.pitch == v.pitch
+                    && base.fov_h == v.fov_h
+                    && base.fov_v == v.fov_v
+                    && base.width == v.width
+                    && base.height == v.height;
+                let cols =
+                    (v.yaw as f64 - base.yaw as f64) / std::f64::consts::TAU * erp_width as f64;
+                let shift = cols.round();
+                (same && (cols - shift).abs() < 1e-3)
+                    .then(|| (shift as i64).rem_euclid(erp_width as i64) as u32)
+                    .map(|s| (members, s))
+            });
+            match member {
+                Some((members, s)) => members.push((i, s)),
+                None => groups.push((cache.get(erp_width, erp_height, v), v.clone(), vec![(i, 0)])),
+            }
+        }
+        Self {
+            groups: groups
+                .into_iter()
+                .map(|(m, _, members)| (m, members))
+                .collect(),
+            intrinsics: views.iter().map(PinholeIntrinsics::of_view).collect(),
+        }
+    }
+
+    /// Number of views.
+    pub fn len(&self) -> usize {
+        self.intrinsics.len()
+    }
+
+    /// True when there are no views.
+    pub fn is_empty(&self) -> bool {
+        self.intrinsics.is_empty()
+    }
+
+    /// Intrinsics of view `i`.
+    pub fn intrinsics(&self, i: usize) -> PinholeIntrinsics {
+        self.intrinsics[i]
+    }
+
+    /// Number of distinct sampling maps.
+    pub fn maps(&self) -> usize {
+        self.groups.len()
+    }
+
+    /// Bilinear RGB of every view (`outs[i]` sized for view i).
+    pub fn sample_rgb(&self, erp: &[u8], outs: &mut [Vec<u8>], parallelism: &Parallelism) {
+        let mut slots: Vec<Option<&mut Vec<u8>>> = outs.iter_mut().map(Some).collect();
+        for (map, members) in &self.groups {
+            let shifts: Vec<u32> = members.iter().map(|m| m.1).collect();
+            let mut group: Vec<&mut [u8]> = members
+                .iter()
+                .map(|m| slots[m.0].take().expect("each view once").as_mut_slice())
+                .collect();
+            map.sample_rgb_turned(erp, &shifts, &mut group, parallelism);
+        }
+    }
+
+    /// Every view of a rendered ERP frame: RGB bilinear, z-depth, labels nearest.
+    pub fn sample(&self, erp: &RenderedImage, parallelism: &Parallelism) -> Vec<RenderedImage> {
+        let mut out: Vec<RenderedImage> = self
+            .intrinsics
+            .iter()
+            .map(|k| RenderedImage::blank(k.width, k.height))
+            .collect();
+        let mut rgb: Vec<Vec<u8>> = out.iter_mut().map(|o| std::mem::take(&mut o.rgb)).collect();
+        self.sample_rgb(&erp.rgb, &mut rgb, parallelism);
+        for (o, c) in out.iter_mut().zip(rgb) {
+            o.rgb = c;
+        }
+        for (map, members) in &self.groups {
+            for &(i, s) in members {
+                let o = &mut out[i];
+                map.sample_depth_labels_turned(
+                    &erp.depth,
+                    &erp.labels,
+                    s,
+                    &mut o.depth,
+                    &mut o.labels,
+                );
+            }
+        }
+        out
+    }
+}
+
+/// Sampling maps by (ERP size, view geometry), built on first use and then shared.
+#[derive(Clone, Debug, Default)]
+pub struct SamplingMapCache {
+    maps: HashMap<MapKey, Arc<SamplingMap>>,
+    plans: HashMap<(u32, u32, Vec<MapKey>), Arc<ViewPlan>>,
+}
+
+impl SamplingMapCache {
+    /// The map of `view` for `erp_width × erp_height` frames.
+    pub fn get(&mut self, erp_width: u32, erp_height: u32, view: &ViewSpec) -> Arc<SamplingMap> {
+        let key = MapKey::of(erp_width, erp_height, view);
+        self.maps
+            .entry(key)
+            .or_insert_with(|| Arc::new(SamplingMap::new(erp_width, erp_height, view)))
+            .clone()
+    }
+
+    /// The plan for a camera's list of views.
+    pub fn plan(&mut self, erp_width: u32, erp_height: u32, views: &[ViewSpec]) -> Arc<ViewPlan> {
+        let key = (
+            erp_width,
+            erp_height,
+            views
+                .iter()
+                .map(|v| MapKey::of(erp_width, erp_height, v))
+                .collect::<Vec<_>>(),
+        );
+        if let Some(p) = self.plans.get(&key) {
+            return p.clone();
+        }
+        let plan = Arc::new(ViewPlan::new(self, erp_width, erp_height, views));
+        self.plans.insert(key, plan.clone());
+        plan
+    }
+
+    /// Number of maps built.
+    pub fn len(&self) -> usize {
+        self.maps.len()
+    }
+
+    /// True when no map was built yet.
+    pub fn is_empty(&self) -> bool {
+        self.maps.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn centre_of_front_view_samples_erp_centre() {
+        let v = ViewSpec::square("front", 0.0, 0.0, 5, std::f32::consts::FRAC_PI_2);
+        let m = SamplingMap::new(40, 20, &v);
+        // The centre pixel looks forward: ERP (19.5, 9.5).
+        let k = 2 * 5 + 2;
+        assert_eq!(m.base[k], 9 * 40 + 19);
+        assert_eq!(m.frac[k], 128 | 128 << 8);
+    }
+
+    #[test]
+    fn right_view_looks_at_three_quarters_of_the_width() {
+        let v = ViewSpec::square("right", std::f32::consts::FRAC_PI_2, 0.0, 5, 1.5);
+        let m = SamplingMap::new(40, 20, &v);
+        let (x, y) = erp_coordinates(view_rotation(v.yaw as f64, 0.0) * DVec3::Z, 40, 20);
+        assert!((x - 29.5).abs() < 1e-5 && (y - 9.5).abs() < 1e-9);
+        assert_eq!(m.nearest[12] % 40, 30); // round(29.5) = 30
+    }
+
+    #[test]
+    fn constant_erp_gives_constant_views_everywhere_including_poles() {
+        let erp = vec![77u8; 64 * 32 * 3];
+        for view in ViewSpec::six(16, std::f32::consts::FRAC_PI_2) {
+            let m = SamplingMap::new(64, 32, &view);
+            let mut out = vec![0u8; 16 * 16 * 3];
+            m.sample_rgb(&erp, &mut out, &Parallelism::serial());
+            assert!(out.iter().all(|&b| b == 77), "{}", view.name);
+        }
+    }
+
+    #[test]
+    fn turned_views_share_one_map_and_match_their_own_maps() {
+        let (w, h) = (64u32, 32u32);
+        let erp: Vec<u8> = (0..w * h * 3).map(|i| (i * 7919 % 251) as u8).collect();
+        let views = ViewSpec::six(12, 1.4);
+        let mut cache = SamplingMapCache::default();
+        let plan = cache.plan(w, h, &views);
+        assert_eq!(plan.maps(), 3); // horizontal, up, down
+        let mut outs: Vec<Vec<u8>> = views.iter().map(|_| vec![0u8; 12 * 12 * 3]).collect();
+        plan.sample_rgb(&erp, &mut outs, &Parallelism::with_threads(2));
+        for (v, out) in views.iter().zip(&outs) {
+            let own = SamplingMap::new(w, h, v);
+            let mut expect = vec![0u8; 12 * 12 * 3];
+            own.sample_rgb(&erp, &mut expect, &Parallelism::serial());
+            let worst = out
+                .iter()
+                .zip(&expect)
+                .map(|(a, b)| a.abs_diff(*b))
+                .max()
+                .unwrap();
+            assert!(worst <= 1, "{}: {worst}", v.name);
+        }
+    }
+
+    #[test]
+    fn depth_across_an_edge_takes_the_nearest_tap() {
+        let v = ViewSpec::square("front", 0.0, 0.0, 3, 0.2);
+        let m = SamplingMap::new(8, 4, &v);
+        let mut range = vec![1.0f32; 32];
+        for r in range.iter_mut().skip(4).step_by(8) {
+            *r = 5.0; // column 4 far away
+        }
+        let mut out = vec![0.0; 9];
+        m.sample_depth(&range, &mut out);
+        assert!(
+            out.iter()
+                .all(|&d| (d - 1.0).abs() < 0.01 || (d - 5.0).abs() < 0.05),
+            "{out:?}"
+        );
+    }
+}

@@ -1,0 +1,197 @@
+//! Frames captured by the capture plugin: bit-identical for any thread count, other robots
+//! and the camera operator rendered where they are at the capture instant, image textures
+//! from files, and located errors for bad camera or texture settings.
+
+use panofleet::capture::{CaptureOutbox, CapturedFrame};
+use panofleet::prelude::*;
+use panofleet::systems::render::SemanticLabel;
+
+fn scene(cameras: &str, obstacles: &str) -> String {
+    format!(
+        r#"Scene(
+    name: "frames",
+    seed: 9,
+    map: Ascii([
+        "..........",
+        "..........",
+        "....@.....",
+        "..........",
+        "..........",
+    ]),
+    agents: Explicit([(start: (1, 1), goal: (3, 8)), (start: (1, 3), goal: (1, 3))]),
+    fov: 3,
+    policy: Greedy(),
+    max_steps: 4,
+    obstacles: [{obstacles}],
+    cameras: [{cameras}],
+)"#
+    )
+}
+
+fn frames(text: &str, threads: usize, ticks: u32) -> Vec<CapturedFrame> {
+    let mut sim = panofleet::testkit::build(Scene::from_ron(text, None).unwrap(), threads).unwrap();
+    let mut out = Vec::new();
+    for _ in 0..ticks {
+        if !sim.tick() {
+            break;
+        }
+        out.extend(sim.resource::<CaptureOutbox>().frames.iter().cloned());
+    }
+    out
+}
+
+fn hash(frames: &[CapturedFrame]) -> Vec<u64> {
+    frames
+        .iter()
+        .flat_map(|f| {
+            std::iter::once(f.image.as_ref().unwrap().content_hash()).chain(
+                f.views
+                    .iter()
+                    .map(|v| v.image.as_ref().unwrap().content_hash()),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn frames_are_identical_for_one_and_three_threads() {
+    let text = scene(
+        r#"(mount: Agent(0), every: Metres(0.4), kind: Erp(width: 160, height: 80, view_size: 32)),
+           (mount: Agent(1), kind: Perspective(width: 40, height: 30))"#,
+        "Box(min: (6.0, 1.0), max: (7.0, 1.6), height: 0.8, material: Wood)",
+    );
+    let a = frames(&text, 1, 4);
+    let b = frames(&text, 3, 4);
+    assert!(a.len() >= 6, "{} frames", a.len());
+    assert_eq!(hash(&a), hash(&b));
+    assert_eq!(
+        a.iter().map(|f| f.pose).collect::<Vec<_>>(),
+        b.iter().map(|f| f.pose).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn every_metres_captures_along_the_continuous_path() {
+    let text = scene(
+        "(mount: Agent(0), every: Metres(0.4), kind: Erp(width: 32, height: 16, views: None))",
+        "",
+    );
+    let f = frames(&text, 1, 4);
+    // Agent 0 moves 1 m per tick: frames at 0, 0.4, 0.8, … m of path.
+    let p: Vec<_> = f.iter().map(|f| f.pose.centre()).collect();
+    for w in p.windows(2) {
+        let d = (w[1] - w[0]).truncate().length();
+        assert!((d - 0.4).abs() < 1e-4 || d < 0.4, "{d}");
+    }
+    assert!(f.len() >= 8);
+    assert!(f.windows(2).all(|w| w[1].time_ns > w[0].time_ns));
+    assert!(f.iter().all(|x| (x.pose.centre().z - 1.0).abs() < 1e-9));
+}
+
+#[test]
+fn other_robots_and_the_operator_are_rendered_with_their_labels() {
+    // Camera on agent 0 looking +x; agent 1 stands 2 m ahead. Operator behind the camera.
+    let text = scene(
+        r#"(mount: Agent(0), height: 1.5, kind: Erp(width: 256, height: 128, views: Four, view_size: 64),
+            operator: Some((distance: 0.5, bearing_deg: 180)))"#,
+        "",
+    );
+    let f = &frames(&text, 1, 1)[0];
+    let view = |n: &str| {
+        f.views
+            .iter()
+            .find(|v| v.name == n)
+            .unwrap()
+            .image
+            .clone()
+            .unwrap()
+    };
+    let count = |img: &panofleet::systems::render::RenderedImage, l: SemanticLabel| {
+        img.labels.iter().filter(|&&x| x == l as u8).count()
+    };
+    assert!(
+        count(&view("front"), SemanticLabel::Robot) > 20,
+        "robot 1 ahead"
+    );
+    assert!(
+        count(&view("back"), SemanticLabel::Operator) > 200,
+        "operator behind"
+    );
+    assert_eq!(count(&view("front"), SemanticLabel::Operator), 0);
+    assert!(
+        count(&view("front"), SemanticLabel::Wall) > 0,
+        "the blocked cell"
+    );
+}
+
+#[test]
+fn image_textures_are_loaded_relative_to_the_scene_file() {
+    let dir = std::env::temp_dir().join(format!("panofleet-texture-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A pure red texture on a box in front of the camera.
+    image::RgbImage::from_pixel(8, 8, image::Rgb([255, 0, 0]))
+        .save(dir.join("red.png"))
+        .unwrap();
+    let text = scene(
+        "(mount: Agent(1), height: 0.5, mount_yaw_deg: -90, kind: Perspective(fov_deg: 30, width: 32, height: 24))",
+        r#"Box(min: (3.0, 2.0), max: (4.0, 3.0), height: 1.5, material: Texture("red.png"))"#,
+    );
+    let path = dir.join("scene.ron");
+    std::fs::write(&path, &text).unwrap();
+    let mut sim = panofleet::testkit::load(&path).unwrap();
+    sim.tick();
+    let f = sim.resource::<CaptureOutbox>().frames[0].clone();
+    let img = f.image.unwrap();
+    let centre = ((12 * 32 + 16) * 3) as usize;
+    let px = &img.rgb[centre..centre + 3];
+    assert_eq!(img.labels[12 * 32 + 16], SemanticLabel::Box as u8);
+    assert!(
+        px[0] > 60 && px[1] < 10 && px[2] < 10,
+        "red texture, lit: {px:?}"
+    );
+    // A missing texture names the scene file, the field and the image.
+    std::fs::write(&path, text.replace("red.png", "missing.png")).unwrap();
+    let e = panofleet::testkit::load(&path).err().unwrap().to_string();
+    assert!(
+        e.contains("scene.ron:")
+            && e.contains("obstacles[0].material")
+            && e.contains("missing.png"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_camera_settings_point_at_the_field() {
+    let cases = [
+        ("(mount: Agent(0), height: 3.0)", "cameras[0].height"),
+        ("(mount: Stand(x: 4.5, y: 2.5))", "cameras[0].mount"),
+        (
+            "(mount: Stand(x: 1.0, y: 1.0), every: Metres(1.0))",
+            "cameras[0].every",
+        ),
+        (
+            "(mount: Agent(0), kind: Perspective(fov_deg: 190))",
+            "cameras[0].kind.fov_deg",
+        ),
+        (
+            "(mount: Agent(0), kind: Erp(width: 4, height: 2))",
+            "cameras[0].kind",
+        ),
+        (
+            "(mount: Agent(0), operator: Some((distance: 0.1)))",
+            "cameras[0].operator",
+        ),
+        (
+            "(name: \"a\", mount: Agent(0)), (name: \"a\", mount: Agent(1))",
+            "cameras[1].name",
+        ),
+    ];
+    for (cams, field) in cases {
+        let e = panofleet::testkit::from_ron(&scene(cams, ""))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains(field), "{cams}: {e}");
+    }
+}

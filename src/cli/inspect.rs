@@ -297,12 +297,15 @@ pub fn run(args: InspectArgs) -> Result<(), CliError> {
         Some(table) => write_csv(&mut out, &rec, table),
         None => write_summary(&mut out, &args.file, &rec, args.gap_factor),
     };
-    result
-        .and_then(|_| out.flush())
-        .map_err(|source| CliError::Write {
-            path: "standard output".into(),
-            source,
-        })
+    match result.and_then(|_| out.flush()) {
+        // A reader that stops early (`| head`) is not an error.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => other,
+    }
+    .map_err(|source| CliError::Write {
+        path: "standard output".into(),
+        source,
+    })
 }
 
 #[cfg(test)]

@@ -6,6 +6,8 @@ mod capture;
 mod inspect;
 mod merge;
 mod run;
+mod thetaimu;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -32,6 +34,12 @@ enum Command {
     /// Summarise a Theta-IMU recording (video_meta.pb3): counts, rates, time span, gaps;
     /// `--csv imu|frames` dumps it.
     Inspect(inspect::InspectArgs),
+    /// Record IMU + 360° video in the Theta-IMU format (video_meta.pb3, frames, t_s true and
+    /// estimated; `--euroc` for Kalibr/EuRoC tools).
+    Thetaimu(thetaimu::ThetaImuArgs),
+    /// Train the DCC policy from a config (LaCAM imitation, then DQN); resumes from the run
+    /// folder's checkpoint. Needs a build with `--features train`.
+    Train(train::TrainArgs),
 }
 
 /// A failure of a subcommand, printed as one message.
@@ -94,5 +102,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Capture(args) => capture::run(args),
         Command::Merge(args) => merge::run(args),
         Command::Inspect(args) => inspect::run(args),
+        Command::Thetaimu(args) => thetaimu::run(args),
+        Command::Train(args) => train::run(args),
     }
 }

@@ -40,7 +40,7 @@ impl Complex {
 
     /// z·w.
     #[inline]
-    pub fn mul(self, w: Self) -> Self {
+    pub fn times(self, w: Self) -> Self {
         Self {
             re: self.re * w.re - self.im * w.im,
             im: self.re * w.im + self.im * w.re,
@@ -49,7 +49,7 @@ impl Complex {
 
     /// z + w.
     #[inline]
-    pub fn add(self, w: Self) -> Self {
+    pub fn plus(self, w: Self) -> Self {
         Self {
             re: self.re + w.re,
             im: self.im + w.im,
@@ -58,7 +58,7 @@ impl Complex {
 
     /// z − w.
     #[inline]
-    pub fn sub(self, w: Self) -> Self {
+    pub fn minus(self, w: Self) -> Self {
         Self {
             re: self.re - w.re,
             im: self.im - w.im,
@@ -133,9 +133,9 @@ impl Radix2 {
                 for k in 0..half {
                     let w = self.twiddles[k * stride];
                     let a = x[start + k];
-                    let b = x[start + k + half].mul(w);
-                    x[start + k] = a.add(b);
-                    x[start + k + half] = a.sub(b);
+                    let b = x[start + k + half].times(w);
+                    x[start + k] = a.plus(b);
+                    x[start + k + half] = a.minus(b);
                 }
             }
             len *= 2;
@@ -204,11 +204,11 @@ impl Fft {
                 scratch.clear();
                 scratch.resize(m, Complex::default());
                 for k in 0..self.n {
-                    scratch[k] = x[k].mul(chirp[k]);
+                    scratch[k] = x[k].times(chirp[k]);
                 }
                 inner.forward(scratch);
                 for (s, f) in scratch.iter_mut().zip(filter) {
-                    *s = s.mul(*f);
+                    *s = s.times(*f);
                 }
                 // Inverse through the forward transform: conj(FFT(conj(y))) / m.
                 for s in scratch.iter_mut() {
@@ -217,7 +217,7 @@ impl Fft {
                 inner.forward(scratch);
                 let inv_m = 1.0 / m as f64;
                 for k in 0..self.n {
-                    x[k] = scratch[k].conj().scale(inv_m).mul(chirp[k]);
+                    x[k] = scratch[k].conj().scale(inv_m).times(chirp[k]);
                 }
             }
         }
@@ -247,7 +247,7 @@ mod tests {
                 x.iter()
                     .enumerate()
                     .fold(Complex::default(), |acc, (j, v)| {
-                        acc.add(v.mul(Complex::cis(-2.0 * PI * (j * k) as f64 / n as f64)))
+                        acc.plus(v.times(Complex::cis(-2.0 * PI * (j * k) as f64 / n as f64)))
                     })
             })
             .collect()
@@ -265,11 +265,11 @@ mod tests {
             let mut scratch = Vec::new();
             fft.forward(&mut y, &mut scratch);
             for (a, b) in y.iter().zip(&expected) {
-                assert!(a.sub(*b).abs() < 1e-9 * n as f64, "n = {n}");
+                assert!(a.minus(*b).abs() < 1e-9 * n as f64, "n = {n}");
             }
             fft.inverse(&mut y, &mut scratch);
             for (a, b) in y.iter().zip(&x) {
-                assert!(a.sub(*b).abs() < 1e-12 * n as f64, "round trip n = {n}");
+                assert!(a.minus(*b).abs() < 1e-12 * n as f64, "round trip n = {n}");
             }
         }
     }

@@ -425,12 +425,12 @@ fn f32s(v: [f64; 3]) -> Vec<f32> {
 
 fn sensor_info(
     kind: &str,
-    unit: &str,
+    (unit, walk_unit): (&str, &str),
     imu: &Imu,
     m: &panofleet_engine::imu::SensorModel,
 ) -> String {
     format!(
-        "panofleet simulated {kind}, {} — {:.1} Hz, noise density {:e} {unit}/√Hz, bias random walk {:e} {unit}/s/√Hz, turn-on bias σ {:e} {unit}, resolution {:e} {unit}, range ±{} {unit}, timestamp jitter σ {} ns",
+        "panofleet simulated {kind}, {} — {:.1} Hz, noise density {:e} {unit}/√Hz, bias random walk {:e} {walk_unit}/√Hz, turn-on bias σ {:e} {unit}, resolution {:e} {unit}, range ±{} {unit}, timestamp jitter σ {} ns",
         imu.model_name,
         m.rate_hz,
         m.noise_density,
@@ -506,11 +506,11 @@ fn write_track(track: &Track, options: &SessionOptions) -> Result<TrackSummary, 
         .map(|(r, t)| f32s((-(r.transpose() * t)).to_array()))
         .unwrap_or_default();
     let imu_info = ImuInfo {
-        gyro_info: sensor_info("gyroscope", "rad/s", imu, &imu.gyro),
+        gyro_info: sensor_info("gyroscope", ("rad/s", "rad/s²"), imu, &imu.gyro),
         gyro_resolution: imu.gyro.resolution as f32,
-        accel_info: sensor_info("accelerometer", "m/s²", imu, &imu.accel),
+        accel_info: sensor_info("accelerometer", ("m/s²", "m/s³"), imu, &imu.accel),
         accel_resolution: imu.accel.resolution as f32,
-        mag_info: sensor_info("magnetometer", "µT", imu, &imu.mag),
+        mag_info: sensor_info("magnetometer", ("µT", "µT/s"), imu, &imu.mag),
         mag_resolution: imu.mag.resolution as f32,
         sample_frequency: track
             .accel_interval_ema

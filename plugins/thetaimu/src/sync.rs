@@ -26,6 +26,22 @@ pub enum SyncError {
         /// RMS of the measured yaw changes, radians.
         rms: f64,
     },
+    /// The gyro hardly turns.
+    #[error(
+        "the gyro sees hardly any rotation (largest yaw rate {peak:.3} rad/s above its median); the offset is not observable from rotation — record a robot that turns (e.g. robot model DifferentialDrive)"
+    )]
+    GyroStill {
+        /// Largest |rate − median rate|, rad/s.
+        peak: f64,
+    },
+    /// The best offset explains the frames poorly.
+    #[error(
+        "no offset makes the frames' yaw changes match the gyro (best correlation {correlation:.3} < {MIN_CORRELATION}); the video shows little rotation or too much parallax"
+    )]
+    Unreliable {
+        /// The best correlation found.
+        correlation: f64,
+    },
     /// No offset keeps every frame inside the gyro recording.
     #[error(
         "the frames span {frames_s:.3} s but the gyro only {gyro_s:.3} s (within the search range); the offset cannot be searched"
@@ -49,6 +65,12 @@ pub enum SyncError {
         expected: usize,
     },
 }
+
+/// Below this normalised cross-correlation at the best offset the estimate is refused.
+pub const MIN_CORRELATION: f64 = 0.8;
+
+/// Below this peak yaw rate (rad/s, about the median) the gyro is taken as still.
+pub const MIN_GYRO_RATE: f64 = 0.05;
 
 /// Settings of the ERP phase correlation.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -114,7 +136,7 @@ impl YawCorrelator {
     /// A correlator for ERP frames of `width × height` pixels.
     pub fn new(width: usize, height: usize, config: PhaseCorrelationConfig) -> Self {
         let mut factor = 1;
-        while width / factor > config.max_width.max(8) && (width / factor) % 2 == 0 {
+        while width / factor > config.max_width.max(8) && (width / factor).is_multiple_of(2) {
             factor *= 2;
         }
         Self {
@@ -169,9 +191,9 @@ impl YawCorrelator {
             for k in 0..tw {
                 let zk = z[k];
                 let zn = z[(tw - k) % tw].conj();
-                a.push(zk.add(zn).scale(0.5));
+                a.push(zk.plus(zn).scale(0.5));
                 // (zk − zn) / 2i
-                let d = zk.sub(zn);
+                let d = zk.minus(zn);
                 b.push(Complex::new(d.im * 0.5, -d.re * 0.5));
             }
             rows.push(a);
@@ -189,7 +211,7 @@ impl YawCorrelator {
         let mut cross = vec![Complex::default(); n];
         for (ra, rb) in a.rows.iter().zip(&b.rows) {
             for k in 1..n {
-                cross[k] = cross[k].add(ra[k].conj().mul(rb[k]));
+                cross[k] = cross[k].plus(ra[k].conj().times(rb[k]));
             }
         }
         let largest = cross.iter().map(|c| c.abs()).fold(0.0, f64::max);
@@ -347,6 +369,16 @@ pub fn estimate_time_offset(
     if spread < 1e-4 {
         return Err(SyncError::NoRotation { rms });
     }
+    let mut rates: Vec<f64> = gyro_rate.iter().map(|g| g.1).collect();
+    rates.sort_by(f64::total_cmp);
+    let median = rates[rates.len() / 2];
+    let peak = gyro_rate
+        .iter()
+        .map(|g| (g.1 - median).abs())
+        .fold(0.0, f64::max);
+    if peak < MIN_GYRO_RATE {
+        return Err(SyncError::GyroStill { peak });
+    }
     let integral = YawIntegral::new(gyro_rate);
     let first = rotations
         .iter()
@@ -430,6 +462,9 @@ pub fn estimate_time_offset(
     }
     let s = 0.5 * (a + b);
     let corr = score(s);
+    if corr.is_nan() || corr < MIN_CORRELATION {
+        return Err(SyncError::Unreliable { correlation: corr });
+    }
     let residual_rms = (measured
         .iter()
         .zip(&predicted)

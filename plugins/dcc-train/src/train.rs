@@ -1,0 +1,666 @@
+//! The training run: the imitation stage (rounds of LaCAM expert episodes whose hidden states
+//! and communication masks come from the network of the moment, trained with the DQfD loss),
+//! then the DQN stage (ε-greedy actor threads over crossbeam channels, each with its own ECS
+//! world, prioritized replay of agent-0 sequences, the curriculum); checkpoints written
+//! atomically and resumed, a CSV log and a progress bar.
+//!
+//! Reproducibility: the imitation stage is bit-identical for a config and seed (episodes are
+//! generated in parallel but collected in order; batches come from the stream
+//! (`seed`, `"train.sample"`, step)); a resumed run continues exactly because checkpoints are
+//! taken at round boundaries. The DQN stage is reproducible per actor episode (each episode's
+//! instance and exploration come from streams keyed by actor and episode number) but not as a
+//! whole: which episodes are in the buffer when the learner samples depends on thread timing.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, RwLock};
+use std::time::Instant;
+
+use burn::tensor::Device;
+use crossbeam::channel;
+use panofleet_dcc::DccWeights;
+use panofleet_dcc::network::DccNetwork;
+use panofleet_engine::rng::stream;
+use serde::{Deserialize, Serialize};
+
+use crate::config::TrainConfig;
+use crate::curriculum::Curriculum;
+use crate::episodes::{Driver, Episode, EpisodeSpec, Recorded, draw_episode, play_episode};
+use crate::learner::{Learner, StepStats};
+use crate::replay::{Replay, Sequence};
+
+/// A run that cannot go on.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// Weights could not be read or written.
+    #[error(transparent)]
+    Weights(#[from] panofleet_dcc::WeightsError),
+    /// The optimizer state.
+    #[error(transparent)]
+    Learner(#[from] crate::learner::LearnerError),
+    /// An output file.
+    #[error("{file}: {message}")]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// A checkpoint that does not belong to this config.
+    #[error("{file}: {message}; {fix}")]
+    Checkpoint {
+        /// The file.
+        file: PathBuf,
+        /// What is wrong.
+        message: String,
+        /// What to do.
+        fix: String,
+    },
+    /// An episode could not be played.
+    #[error(transparent)]
+    Episode(#[from] crate::episodes::EpisodeError),
+}
+
+fn io_err(file: &Path) -> impl Fn(std::io::Error) -> TrainError + '_ {
+    move |e| TrainError::Io {
+        file: file.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// Where a run stands; saved in every checkpoint.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct RunState {
+    /// The config the run was started with (a resume with another config is refused).
+    pub config: TrainConfig,
+    /// Learner steps done (both stages).
+    pub step: u64,
+    /// Imitation rounds done.
+    pub rounds: u64,
+    /// Episodes played (expert, evaluation and actor).
+    pub episodes: u64,
+    /// Transitions learned from (batch samples summed).
+    pub samples: u64,
+    /// Agent-ticks recorded into the replay.
+    pub transitions: u64,
+    /// Wall time spent so far, seconds.
+    pub wall_s: f64,
+    /// The curriculum.
+    pub curriculum: Curriculum,
+    /// Last evaluation: greedy solved rate on curriculum instances.
+    pub eval_solved: f64,
+    /// Last imitation agreement with the expert.
+    pub agreement: f64,
+    /// Last loss.
+    pub loss: f64,
+}
+
+/// The files of a run folder.
+pub struct RunFiles {
+    /// The folder.
+    pub dir: PathBuf,
+}
+
+impl RunFiles {
+    fn checkpoint(&self) -> PathBuf {
+        self.dir.join("checkpoint")
+    }
+    /// The CSV log.
+    pub fn log(&self) -> PathBuf {
+        self.dir.join("log.csv")
+    }
+    /// The final weights.
+    pub fn weights(&self) -> PathBuf {
+        self.dir.join("weights.safetensors")
+    }
+    /// The training record.
+    pub fn record(&self) -> PathBuf {
+        self.dir.join("record.json")
+    }
+}
+
+const LOG_HEADER: &str = "step,stage,loss,td_loss,margin_loss,grad_norm,mean_q,agreement,lr,eval_solved,pass_rate,curriculum_stage,frontier_agents,frontier_size,episodes,samples,wall_s";
+
+/// Progress callbacks (the CLI draws a bar).
+pub trait Progress {
+    /// Called after every learner step with the step and the total.
+    fn step(&self, step: u64, total: u64, message: &str);
+}
+
+/// No progress display.
+pub struct Silent;
+
+impl Progress for Silent {
+    fn step(&self, _: u64, _: u64, _: &str) {}
+}
+
+/// The training run.
+pub struct Trainer {
+    config: TrainConfig,
+    files: RunFiles,
+    learner: Learner,
+    state: RunState,
+    started: Instant,
+    wall_before: f64,
+}
+
+fn imitation_curriculum(config: &TrainConfig) -> Curriculum {
+    // Imitation covers the whole curriculum range at once: every (agents, side) up to its
+    // limits is open.
+    let mut c = Curriculum::new(config.curriculum.clone());
+    c.open_all(config.imitation.max_agents, config.imitation.max_size);
+    c
+}
+
+impl Trainer {
+    /// A run for `config` into `out`; resumes from `out/checkpoint` when it exists.
+    pub fn new(config: TrainConfig, out: &Path, init: Option<&Path>) -> Result<Self, TrainError> {
+        std::fs::create_dir_all(out).map_err(io_err(out))?;
+        let files = RunFiles {
+            dir: out.to_path_buf(),
+        };
+        let device = Device::flex().autodiff();
+        let ckpt = files.checkpoint();
+        let (learner, state) = if ckpt.join("state.json").exists() {
+            let file = ckpt.join("state.json");
+            let text = std::fs::read_to_string(&file).map_err(io_err(&file))?;
+            let state: RunState =
+                serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint {
+                    file: file.clone(),
+                    message: format!("unreadable checkpoint state ({e})"),
+                    fix: "delete the checkpoint folder to start afresh".into(),
+                })?;
+            if state.config != config {
+                return Err(TrainError::Checkpoint {
+                    file,
+                    message: "the checkpoint was written with another config".into(),
+                    fix: format!(
+                        "train into another `out` folder, or delete {} to start afresh",
+                        ckpt.display()
+                    ),
+                });
+            }
+            let weights = DccWeights::load(&ckpt.join("weights.safetensors"), config.fov)?;
+            let target = DccWeights::load(&ckpt.join("target.safetensors"), config.fov)?;
+            let mut learner = Learner::new(&weights, config.learner.clone(), device);
+            learner.set_target(&target);
+            learner.step = state.step;
+            learner.load_optimizer(&ckpt.join("optimizer"))?;
+            trim_log(&files.log(), state.step)?;
+            (learner, state)
+        } else {
+            let weights = match init {
+                Some(p) => DccWeights::load(p, config.fov)?,
+                None => DccWeights::random(config.fov, config.seed)?,
+            };
+            let learner = Learner::new(&weights, config.learner.clone(), device);
+            panofleet_engine::io::write_bytes_atomic(
+                &files.log(),
+                format!("{LOG_HEADER}\n").as_bytes(),
+            )
+            .map_err(io_err(&files.log()))?;
+            let state = RunState {
+                config: config.clone(),
+                step: 0,
+                rounds: 0,
+                episodes: 0,
+                samples: 0,
+                transitions: 0,
+                wall_s: 0.0,
+                curriculum: Curriculum::new(config.curriculum.clone()),
+                eval_solved: 0.0,
+                agreement: 0.0,
+                loss: 0.0,
+            };
+            (learner, state)
+        };
+        let wall_before = state.wall_s;
+        Ok(Self {
+            config,
+            files,
+            learner,
+            state,
+            started: Instant::now(),
+            wall_before,
+        })
+    }
+
+    /// Where the run stands.
+    pub fn state(&self) -> &RunState {
+        &self.state
+    }
+
+    /// Total learner steps of both stages.
+    pub fn total_steps(&self) -> u64 {
+        self.config.imitation.steps + self.config.dqn.steps
+    }
+
+    fn wall(&self) -> f64 {
+        self.wall_before + self.started.elapsed().as_secs_f64()
+    }
+
+    /// Runs (or resumes) both stages, then writes the final weights and the record.
+    pub fn run(&mut self, progress: &dyn Progress) -> Result<(), TrainError> {
+        while self.state.step < self.config.imitation.steps {
+            self.imitation_round(progress)?;
+        }
+        if self.state.step < self.total_steps() {
+            self.dqn(progress)?;
+        }
+        self.finish()
+    }
+
+    /// Plays `count` episodes of `specs` in parallel on the learner's threads, in order.
+    fn play_all(
+        &self,
+        network: &Arc<DccNetwork>,
+        specs: &[EpisodeSpec],
+        driver: Driver,
+        recorded: Recorded,
+    ) -> Result<Vec<Episode>, TrainError> {
+        let threads = self.config.learner_threads.max(1);
+        let limit = self.config.learner.team_limit;
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let results: Mutex<Vec<Option<Result<Episode, crate::episodes::EpisodeError>>>> =
+            Mutex::new((0..specs.len()).map(|_| None).collect());
+        std::thread::scope(|s| {
+            for _ in 0..threads {
+                s.spawn(|| {
+                    loop {
+                        let i = next.fetch_add(1, Ordering::SeqCst);
+                        if i >= specs.len() {
+                            break;
+                        }
+                        let r = play_episode(network, &specs[i], driver, recorded, limit);
+                        results.lock().unwrap()[i] = Some(r);
+                    }
+                });
+            }
+        });
+        results
+            .into_inner()
+            .unwrap()
+            .into_iter()
+            .map(|r| r.expect("every episode ran").map_err(TrainError::from))
+            .collect()
+    }
+
+    /// One imitation round: fresh expert episodes with the current network's states and
+    /// masks, an evaluation of the greedy network, then `refresh_every` learner steps.
+    fn imitation_round(&mut self, progress: &dyn Progress) -> Result<(), TrainError> {
+        let cfg = self.config.clone();
+        let im = &cfg.imitation;
+        let network = self.learner.runtime();
+        let curriculum = imitation_curriculum(&cfg);
+        let round = self.state.rounds;
+        let first = round * (im.episodes_per_round as u64 + 1_000_000);
+        let specs: Vec<EpisodeSpec> = (0..im.episodes_per_round as u64)
+            .map(|e| {
+                draw_episode(
+                    &curriculum,
+                    cfg.seed,
+                    first + e,
+                    cfg.fov,
+                    cfg.max_episode_steps,
+                )
+            })
+            .collect::<Result<_, _>>()?;
+        progress.step(
+            self.state.step,
+            self.total_steps(),
+            &format!("round {round}: LaCAM episodes"),
+        );
+        let expert = self.play_all(
+            &network,
+            &specs,
+            Driver::Expert {
+                iterations: im.lacam_iterations,
+            },
+            Recorded::All,
+        )?;
+        // Greedy evaluation on a quarter as many instances of the same distribution.
+        let eval_specs: Vec<EpisodeSpec> = (0..(im.episodes_per_round as u64 / 4).max(1))
+            .map(|e| {
+                draw_episode(
+                    &curriculum,
+                    cfg.seed ^ 0x5eed,
+                    first + e,
+                    cfg.fov,
+                    cfg.max_episode_steps,
+                )
+            })
+            .collect::<Result<_, _>>()?;
+        progress.step(
+            self.state.step,
+            self.total_steps(),
+            &format!("round {round}: evaluation"),
+        );
+        let eval = self.play_all(
+            &network,
+            &eval_specs,
+            Driver::Network { epsilon: 0.0 },
+            Recorded::AgentZero,
+        )?;
+        self.state.eval_solved =
+            eval.iter().filter(|e| e.solved).count() as f64 / eval.len() as f64;
+        let total: usize = expert
+            .iter()
+            .map(|e| e.steps.iter().map(Vec::len).sum::<usize>())
+            .sum();
+        let mut replay = Replay::new(total.max(1), cfg.learner.priority_alpha);
+        for ep in expert {
+            for steps in ep.steps {
+                self.state.transitions += steps.len() as u64;
+                replay.add_sequence(
+                    Sequence {
+                        steps,
+                        terminal: ep.solved,
+                    },
+                    cfg.learner.n_steps,
+                    cfg.learner.gamma,
+                );
+            }
+        }
+        self.state.episodes += (specs.len() + eval_specs.len()) as u64;
+        let end = (self.state.step + im.refresh_every).min(im.steps);
+        while self.state.step < end {
+            let stats = self.learn(&mut replay, Some((im.margin_weight, im.margin)));
+            self.state.agreement = stats.agreement as f64;
+            self.log(1, &stats)?;
+            progress.step(
+                self.state.step,
+                self.total_steps(),
+                &format!(
+                    "imitation loss {:.3} agree {:.2} eval {:.2}",
+                    stats.loss, stats.agreement, self.state.eval_solved
+                ),
+            );
+        }
+        self.state.rounds += 1;
+        self.checkpoint()
+    }
+
+    fn learn(&mut self, replay: &mut Replay, margin: Option<(f32, f32)>) -> StepStats {
+        let mut rng = stream(self.config.seed, "train.sample", self.state.step);
+        let batch = replay.sample(
+            self.config.learner.batch_size,
+            self.config.learner.priority_beta,
+            &mut rng,
+        );
+        let (stats, errors) = self
+            .learner
+            .train_step(&batch.transitions, &batch.weights, margin);
+        replay.update_priorities(&batch.slots, &errors);
+        self.state.step = self.learner.step;
+        self.state.samples += batch.transitions.len() as u64;
+        self.state.loss = stats.loss as f64;
+        stats
+    }
+
+    /// The DQN stage with actor threads.
+    fn dqn(&mut self, progress: &dyn Progress) -> Result<(), TrainError> {
+        let cfg = self.config.clone();
+        let dqn = &cfg.dqn;
+        let network: Arc<RwLock<Arc<DccNetwork>>> = Arc::new(RwLock::new(self.learner.runtime()));
+        let curriculum = Arc::new(Mutex::new(self.state.curriculum.clone()));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tx, rx) = channel::bounded::<Result<Episode, crate::episodes::EpisodeError>>(64);
+        let mut replay = Replay::new(dqn.buffer_capacity, cfg.learner.priority_alpha);
+        let start_episode = self.state.episodes;
+        let result = std::thread::scope(|s| -> Result<(), TrainError> {
+            for actor in 0..dqn.actors {
+                let (network, curriculum, stop, tx) = (
+                    network.clone(),
+                    curriculum.clone(),
+                    stop.clone(),
+                    tx.clone(),
+                );
+                let cfg = &cfg;
+                s.spawn(move || {
+                    let epsilon = cfg.dqn.epsilon(actor) as f32;
+                    let mut k = 0u64;
+                    while !stop.load(Ordering::Relaxed) {
+                        let id = (actor as u64) << 40 | (start_episode + k);
+                        k += 1;
+                        let spec = {
+                            let c = curriculum.lock().unwrap();
+                            draw_episode(&c, cfg.seed ^ 0xd9, id, cfg.fov, cfg.max_episode_steps)
+                        };
+                        let net = network.read().unwrap().clone();
+                        let ep = spec.and_then(|spec| {
+                            play_episode(
+                                &net,
+                                &spec,
+                                Driver::Network { epsilon },
+                                Recorded::AgentZero,
+                                cfg.learner.team_limit,
+                            )
+                        });
+                        if let Ok(ep) = &ep {
+                            curriculum.lock().unwrap().record(ep.setting, ep.solved);
+                        }
+                        if tx.send(ep).is_err() {
+                            break;
+                        }
+                    }
+                });
+            }
+            drop(tx);
+            let outcome = (|| -> Result<(), TrainError> {
+                let mut solved_window: std::collections::VecDeque<bool> = Default::default();
+                while self.state.step < self.total_steps() {
+                    // Take in what the actors played.
+                    let mut wait = replay.len() < dqn.learning_starts.max(cfg.learner.batch_size);
+                    loop {
+                        let ep = if wait {
+                            rx.recv().ok()
+                        } else {
+                            rx.try_recv().ok()
+                        };
+                        let Some(ep) = ep else { break };
+                        let ep = ep?;
+                        self.state.episodes += 1;
+                        solved_window.push_back(ep.solved);
+                        if solved_window.len() > 100 {
+                            solved_window.pop_front();
+                        }
+                        for steps in ep.steps {
+                            self.state.transitions += steps.len() as u64;
+                            replay.add_sequence(
+                                Sequence {
+                                    steps,
+                                    terminal: ep.solved,
+                                },
+                                cfg.learner.n_steps,
+                                cfg.learner.gamma,
+                            );
+                        }
+                        wait = replay.len() < dqn.learning_starts.max(cfg.learner.batch_size);
+                        if dqn.max_replay_ratio > 0.0 {
+                            let done =
+                                (self.state.step - cfg.imitation.steps.min(self.state.step)) as f64;
+                            wait |= done > dqn.max_replay_ratio * replay.added() as f64;
+                        }
+                    }
+                    if replay.len() < cfg.learner.batch_size {
+                        continue;
+                    }
+                    let stats = self.learn(&mut replay, None);
+                    self.state.eval_solved = solved_window.iter().filter(|&&s| s).count() as f64
+                        / solved_window.len().max(1) as f64;
+                    self.state.curriculum = curriculum.lock().unwrap().clone();
+                    if self
+                        .state
+                        .step
+                        .is_multiple_of(dqn.actor_update_ticks.max(1))
+                    {
+                        *network.write().unwrap() = self.learner.runtime();
+                    }
+                    self.log(2, &stats)?;
+                    let (fa, fs) = self.state.curriculum.frontier();
+                    progress.step(
+                        self.state.step,
+                        self.total_steps(),
+                        &format!(
+                            "dqn loss {:.3} solved {:.2} frontier {fa}x{fs}",
+                            stats.loss, self.state.eval_solved
+                        ),
+                    );
+                    if self.state.step.is_multiple_of(cfg.checkpoint_every) {
+                        self.checkpoint()?;
+                    }
+                }
+                Ok(())
+            })();
+            stop.store(true, Ordering::Relaxed);
+            // Unblock actors waiting to send.
+            while rx.try_recv().is_ok() {}
+            drop(rx);
+            outcome
+        });
+        result?;
+        self.checkpoint()
+    }
+
+    fn log(&mut self, stage: u8, s: &StepStats) -> Result<(), TrainError> {
+        if !(self.state.step.is_multiple_of(10) || self.state.step == 1) {
+            return Ok(());
+        }
+        let c = &self.state.curriculum;
+        let (fa, fs) = c.frontier();
+        let line = format!(
+            "{},{},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:e},{:.4},{:.4},{},{},{},{},{},{:.1}\n",
+            self.state.step,
+            stage,
+            s.loss,
+            s.td_loss,
+            s.margin_loss,
+            s.grad_norm,
+            s.mean_q,
+            s.agreement,
+            self.config.learner.lr_at(self.state.step),
+            self.state.eval_solved,
+            c.mean_pass_rate(),
+            c.stage(),
+            fa,
+            fs,
+            self.state.episodes,
+            self.state.samples,
+            self.wall()
+        );
+        let file = self.files.log();
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&file)
+            .map_err(io_err(&file))?;
+        f.write_all(line.as_bytes()).map_err(io_err(&file))
+    }
+
+    /// Writes weights, target, optimizer and state into `checkpoint.tmp/`, then swaps it in.
+    pub fn checkpoint(&mut self) -> Result<(), TrainError> {
+        self.state.wall_s = self.wall();
+        let dir = self.files.checkpoint();
+        let tmp = self.files.dir.join("checkpoint.tmp");
+        let old = self.files.dir.join("checkpoint.old");
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(&tmp).map_err(io_err(&tmp))?;
+        self.learner
+            .weights()
+            .save(&tmp.join("weights.safetensors"))?;
+        self.learner
+            .target_weights()
+            .save(&tmp.join("target.safetensors"))?;
+        self.learner.save_optimizer(&tmp.join("optimizer"))?;
+        let state = serde_json::to_string_pretty(&self.state).expect("state serialises");
+        panofleet_engine::io::write_bytes_atomic(&tmp.join("state.json"), state.as_bytes())
+            .map_err(io_err(&tmp))?;
+        let _ = std::fs::remove_dir_all(&old);
+        if dir.exists() {
+            std::fs::rename(&dir, &old).map_err(io_err(&dir))?;
+        }
+        std::fs::rename(&tmp, &dir).map_err(io_err(&dir))?;
+        let _ = std::fs::remove_dir_all(&old);
+        Ok(())
+    }
+
+    /// Writes the final weights and the training record.
+    fn finish(&mut self) -> Result<(), TrainError> {
+        self.state.wall_s = self.wall();
+        self.learner.weights().save(&self.files.weights())?;
+        let record = TrainingRecord {
+            fov: self.config.fov,
+            steps: self.state.step,
+            imitation_steps: self.config.imitation.steps.min(self.state.step),
+            dqn_steps: self.state.step.saturating_sub(self.config.imitation.steps),
+            samples: self.state.samples,
+            transitions: self.state.transitions,
+            episodes: self.state.episodes,
+            wall_s: self.state.wall_s,
+            final_loss: self.state.loss,
+            final_agreement: self.state.agreement,
+            final_eval_solved: self.state.eval_solved,
+            curriculum_stage: self.state.curriculum.stage(),
+            curriculum_frontier: self.state.curriculum.frontier(),
+        };
+        let text = serde_json::to_string_pretty(&record).expect("record serialises");
+        panofleet_engine::io::write_bytes_atomic(&self.files.record(), text.as_bytes())
+            .map_err(io_err(&self.files.record()))
+    }
+}
+
+/// The short record shipped beside a weight file.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrainingRecord {
+    /// Window side.
+    pub fov: u32,
+    /// Learner steps.
+    pub steps: u64,
+    /// Of which imitation.
+    pub imitation_steps: u64,
+    /// Of which DQN.
+    pub dqn_steps: u64,
+    /// Samples learned from (Σ batch sizes).
+    pub samples: u64,
+    /// Agent-ticks recorded.
+    pub transitions: u64,
+    /// Episodes played.
+    pub episodes: u64,
+    /// Wall time, seconds.
+    pub wall_s: f64,
+    /// Last loss.
+    pub final_loss: f64,
+    /// Last imitation agreement with LaCAM (fraction of samples).
+    pub final_agreement: f64,
+    /// Last greedy solved rate (imitation: evaluation instances; DQN: actors' last 100).
+    pub final_eval_solved: f64,
+    /// Curriculum settings passed.
+    pub curriculum_stage: usize,
+    /// Largest open (agents, side).
+    pub curriculum_frontier: (usize, u32),
+}
+
+/// Drops log rows after `step` (a resumed run rewrites them).
+fn trim_log(file: &Path, step: u64) -> Result<(), TrainError> {
+    let Ok(text) = std::fs::read_to_string(file) else {
+        return panofleet_engine::io::write_bytes_atomic(
+            file,
+            format!("{LOG_HEADER}\n").as_bytes(),
+        )
+        .map_err(io_err(file));
+    };
+    let mut out = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let keep = i == 0
+            || line
+                .split(',')
+                .next()
+                .and_then(|s| s.parse::<u64>().ok())
+                .is_some_and(|s| s <= step);
+        if keep {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    panofleet_engine::io::write_bytes_atomic(file, out.as_bytes()).map_err(io_err(file))
+}

@@ -10,6 +10,7 @@ use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use panofleet_capture::session::fingerprint;
 use panofleet_capture::{CaptureConfig, CaptureOutbox};
 use panofleet_engine::bevy_ecs::prelude::*;
 use panofleet_engine::camera::{Camera360, CameraId, CaptureSchedule};
@@ -65,17 +66,6 @@ pub struct ThetaImuArgs {
 
 const MANIFEST: &str = "thetaimu.json";
 
-fn fingerprint(parts: &[&[u8]]) -> String {
-    let mut h = 0xcbf2_9ce4_8422_2325u64;
-    for p in parts {
-        for &b in p.iter().chain(&[0xffu8]) {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0000_0100_0000_01B3);
-        }
-    }
-    format!("{h:016x}")
-}
-
 /// Runs `panofleet thetaimu`.
 pub fn run(args: ThetaImuArgs) -> Result<(), CliError> {
     if !(args.video_start >= 0.0 && args.video_start.is_finite()) {
@@ -91,14 +81,17 @@ pub fn run(args: ThetaImuArgs) -> Result<(), CliError> {
         }
         scene.max_steps = m;
     }
-    let print = fingerprint(&[
-        scene.source.text.as_bytes(),
-        format!(
-            "{:?} {} {} {:?} {}",
-            args.agents, args.video_start, args.euroc, args.align, scene.max_steps
-        )
-        .as_bytes(),
-    ]);
+    let print = format!(
+        "{:016x}",
+        fingerprint(&[
+            scene.source.text.as_bytes(),
+            format!(
+                "{:?} {} {} {:?} {}",
+                args.agents, args.video_start, args.euroc, args.align, scene.max_steps
+            )
+            .as_bytes(),
+        ])
+    );
     let manifest = args.out.join(MANIFEST);
     let non_empty = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());
     if non_empty {

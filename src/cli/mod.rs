@@ -6,7 +6,6 @@ mod capture;
 mod inspect;
 mod merge;
 mod run;
-mod train;
 mod thetaimu;
 mod train;
 
@@ -35,9 +34,6 @@ enum Command {
     /// Summarise a Theta-IMU recording (video_meta.pb3): counts, rates, time span, gaps;
     /// `--csv imu|frames` dumps it.
     Inspect(inspect::InspectArgs),
-    /// Train the DCC policy from a config (LaCAM imitation, then DQN); resumes from the run
-    /// folder's checkpoint. Needs a build with `--features train`.
-    Train(train::TrainArgs),
     /// Record IMU + 360° video in the Theta-IMU format (video_meta.pb3, frames, t_s true and
     /// estimated; `--euroc` for Kalibr/EuRoC tools).
     Thetaimu(thetaimu::ThetaImuArgs),
@@ -106,7 +102,6 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Capture(args) => capture::run(args),
         Command::Merge(args) => merge::run(args),
         Command::Inspect(args) => inspect::run(args),
-        Command::Train(args) => train::run(args),
         Command::Thetaimu(args) => thetaimu::run(args),
         Command::Train(args) => train::run(args),
     }

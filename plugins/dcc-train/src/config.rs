@@ -158,9 +158,6 @@ pub struct LearnerConfig {
     pub priority_alpha: f64,
     /// Importance-sampling exponent β.
     pub priority_beta: f64,
-    /// GRU burn-in steps: the team's hidden states are recomputed with the current network
-    /// over this many stored steps before the trained step (0: the stored states are used).
-    pub burn_in: usize,
     /// Most agents of a sample's team (agent 0, its partners and theirs).
     pub team_limit: usize,
 }
@@ -237,7 +234,6 @@ impl Default for LearnerConfig {
             target_update: 1750,
             priority_alpha: 0.6,
             priority_beta: 0.4,
-            burn_in: 20,
             team_limit: 8,
         }
     }

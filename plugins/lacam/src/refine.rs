@@ -160,6 +160,24 @@ impl<'p> Paths<'p> {
         self.in_table[i] = false;
     }
 
+    /// Test check: the table holds exactly the paths of the agents in it, without conflicts.
+    #[cfg(test)]
+    fn check(&self, when: &str) {
+        let mut expect = vec![NONE; self.table.len()];
+        for i in 0..self.paths.len() {
+            if !self.in_table[i] {
+                continue;
+            }
+            for t in 0..self.horizon {
+                let v = self.at(i, t) as usize;
+                let e = &mut expect[t * self.cells + v];
+                assert!(*e == NONE, "{when}: agents {} and {i} on {v} at {t}", *e);
+                *e = i as u32;
+            }
+        }
+        assert!(expect == self.table, "{when}: table differs from the paths");
+    }
+
     /// The earliest time agent `i` may settle on its goal: after the last visit of anyone
     /// else in the table.
     fn goal_free_from(&self, i: usize) -> usize {
@@ -328,13 +346,19 @@ pub fn refine(
                 paths.insert(i);
                 planned += 1;
             }
+            #[cfg(test)]
+            paths.check("after planning");
             if planned == group.len() && new_cost < old_cost {
                 stats.accepted += 1;
             } else {
-                for (k, &i) in group.iter().enumerate() {
+                // Take every new path out before putting the old ones back: an old path may
+                // cross a new one.
+                for &i in &group {
                     if paths.in_table[i] {
                         paths.remove(i);
                     }
+                }
+                for (k, &i) in group.iter().enumerate() {
                     paths.paths[i] = std::mem::take(&mut old[k]);
                     paths.insert(i);
                 }
@@ -342,6 +366,8 @@ pub fn refine(
             for &i in &group {
                 in_group[i] = false;
             }
+            #[cfg(test)]
+            paths.check("after the round");
         }
     }
     stats.final_cost = (0..n).map(|i| paths.cost(i)).sum();
@@ -417,5 +443,58 @@ fn choose_group(
     for k in (1..group.len()).rev() {
         let j = rng.random_range(0..=k as u32) as usize;
         group.swap(k, j);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::search::{SearchConfig, solve};
+    use panofleet_engine::prelude::{Cell, DistanceTable, GridMap};
+    use panofleet_engine::rng::stream;
+    use panofleet_pibt::GridGraph;
+
+    #[test]
+    fn refinement_keeps_the_table_consistent_and_never_raises_the_cost() {
+        // An open 8×8 room with a wall in the middle and 12 agents crossing it.
+        let mut map = GridMap::new(8, 8);
+        for r in 1..7 {
+            map.set_blocked(Cell::new(r, 4), true);
+        }
+        let starts: Vec<Cell> = (0..12).map(|k| Cell::new(k % 8, k / 8)).collect();
+        let goals: Vec<Cell> = (0..12).map(|k| Cell::new(7 - k % 8, 7 - k / 8)).collect();
+        let graph = GridGraph::new(&map);
+        let tables: Vec<DistanceTable> = goals
+            .iter()
+            .map(|g| DistanceTable::compute(&map, *g))
+            .collect();
+        let slices: Vec<&[u32]> = tables.iter().map(|t| t.as_slice()).collect();
+        let goal_index: Vec<u32> = goals.iter().map(|c| graph.index(*c)).collect();
+        let start_index: Vec<u32> = starts.iter().map(|c| graph.index(*c)).collect();
+        let problem = PlanningProblem {
+            graph: &graph,
+            distances: &slices,
+            goals: &goal_index,
+        };
+        let first = solve(
+            &problem,
+            &start_index,
+            &SearchConfig {
+                refine: false,
+                ..Default::default()
+            },
+            0,
+        )
+        .best
+        .expect("solvable");
+        let config = RefineConfig {
+            iterations: 200,
+            group: 4,
+        };
+        let (plan, stats) = refine(&problem, &first, &config, &mut stream(0, "test", 0), None);
+        assert_eq!(stats.initial_cost, first.sum_of_costs(&goal_index));
+        assert_eq!(stats.final_cost, plan.sum_of_costs(&goal_index));
+        assert!(stats.final_cost <= stats.initial_cost);
+        assert!(stats.accepted > 0);
     }
 }

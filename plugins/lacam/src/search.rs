@@ -424,6 +424,7 @@ impl Search<'_> {
         self.nodes.g[to as usize] = g;
         self.nodes.parent[to as usize] = from;
         let mut improved = to == goal;
+        self.reopen(to, goal);
         self.rewire_queue.clear();
         self.rewire_queue.push_back(to);
         while let Some(a) = self.rewire_queue.pop_front() {
@@ -437,10 +438,24 @@ impl Search<'_> {
                     self.nodes.parent[edge.to as usize] = a;
                     improved |= edge.to == goal;
                     self.rewire_queue.push_back(edge.to);
+                    self.reopen(edge.to, goal);
                 }
             }
         }
         improved
+    }
+
+    /// After a solution exists, a node whose g went down may now beat it although it was
+    /// pruned before: put it back on OPEN while it has successors left to generate (keeps
+    /// LaCAM* eventually optimal).
+    fn reopen(&mut self, id: u32, goal: u32) {
+        if goal != NONE
+            && id != goal
+            && self.nodes.queue_head[id as usize] != NONE
+            && self.nodes.g[id as usize] + self.nodes.h[id as usize] < self.nodes.g[goal as usize]
+        {
+            self.open.push(id);
+        }
     }
 
     /// Takes the next low-level node of `id`, breadth first; its children constrain the next

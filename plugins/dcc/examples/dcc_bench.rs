@@ -11,7 +11,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use panofleet_dcc::{DccNetwork, DccPolicy, DccRuntime, DccWeights};
+use panofleet_dcc::{Counterfactuals, DccNetwork, DccPolicy, DccRuntime, DccWeights};
 use panofleet_engine::prelude::*;
 use panofleet_systems::communication::CommunicationLog;
 
@@ -111,6 +111,27 @@ fn run_instances(
     policy: &str,
     max_steps: u32,
 ) -> StepStats {
+    run_instances_with(
+        o,
+        size,
+        agents,
+        fov,
+        policy,
+        max_steps,
+        Counterfactuals::Delta,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_instances_with(
+    o: &Options,
+    size: u32,
+    agents: usize,
+    fov: u32,
+    policy: &str,
+    max_steps: u32,
+    mode: Counterfactuals,
+) -> StepStats {
     let mut s = StepStats {
         ticks: 0,
         agent_ticks: 0,
@@ -134,6 +155,9 @@ fn run_instances(
             .threads(o.threads)
             .build()
             .unwrap_or_else(|e| panic!("{e}"));
+        sim.world_mut()
+            .resource_mut::<DccRuntime>()
+            .set_counterfactuals(mode);
         while sim.tick() {
             s.samples += sim.resource::<DccRuntime>().samples() as u64;
             s.agent_ticks += agents as u64;
@@ -179,24 +203,26 @@ fn steps(o: &Options) {
         o.instances
     );
     println!(
-        "| agents | map | step time (ms) | µs/agent | samples/tick | pairs/tick | solved | PyTorch reference (ms) | speed-up |"
+        "| agents | map | counterfactuals | step time (ms) | µs/agent | samples/tick | pairs/tick | solved | PyTorch reference (ms) | speed-up |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     let policy = format!("Dcc(weights: {:?}, fov: 9)", w.to_str().unwrap());
     for (size, agents, reference_ms) in
         [(40, 4, 2.3), (40, 16, 6.6), (40, 64, 40.0), (80, 128, 71.0)]
     {
-        let s = run_instances(o, size, agents, 9, &policy, 256);
-        let ms = s.policy_secs / s.ticks as f64 * 1e3;
-        println!(
-            "| {agents} | {size}×{size} | {ms:.3} | {:.1} | {:.1} | {:.2} | {}/{} | {reference_ms} | {:.1}× |",
-            ms * 1e3 / agents as f64,
-            s.samples as f64 / s.ticks as f64,
-            s.pairs as f64 / s.ticks as f64,
-            s.solved,
-            s.episodes,
-            reference_ms / ms
-        );
+        for mode in [Counterfactuals::Delta, Counterfactuals::Full] {
+            let s = run_instances_with(o, size, agents, 9, &policy, 256, mode);
+            let ms = s.policy_secs / s.ticks as f64 * 1e3;
+            println!(
+                "| {agents} | {size}×{size} | {mode:?} | {ms:.3} | {:.1} | {:.1} | {:.2} | {}/{} | {reference_ms} | {:.1}× |",
+                ms * 1e3 / agents as f64,
+                s.samples as f64 / s.ticks as f64,
+                s.pairs as f64 / s.ticks as f64,
+                s.solved,
+                s.episodes,
+                reference_ms / ms
+            );
+        }
     }
 }
 

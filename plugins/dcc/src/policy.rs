@@ -14,7 +14,7 @@ use rand::RngExt;
 use serde::Deserialize;
 
 use crate::architecture::{ACTIONS, HIDDEN};
-use crate::network::{DccBuffers, DccNetwork, StepInput};
+use crate::network::{Counterfactuals, DccBuffers, DccNetwork, StepInput};
 use crate::weights::{DccWeights, WeightsError};
 
 /// Settings as written in a scene: `Dcc()`, `Dcc(weights: "w.safetensors", fov: 9)`,
@@ -213,6 +213,12 @@ impl DccRuntime {
     /// Observations encoded in the last tick (agents plus counterfactual copies).
     pub fn samples(&self) -> usize {
         self.buffers.samples()
+    }
+
+    /// Switches how counterfactual copies are encoded (for side-by-side benchmarks; the
+    /// results agree up to float rounding).
+    pub fn set_counterfactuals(&mut self, mode: Counterfactuals) {
+        Arc::make_mut(&mut self.network).set_counterfactuals(mode);
     }
 }
 

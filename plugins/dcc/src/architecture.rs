@@ -36,7 +36,7 @@ impl DccArchitecture {
     /// that is 64, 128, 192, 256 (the reference DCC network); l = 3 has one 6→256 layer,
     /// l = 5 two (128, 256), l = 7 three (80, 176, 256), l = 11 five (48, 96, 160, 208, 256).
     pub fn for_fov(fov: u32) -> Option<Self> {
-        if fov < 3 || fov % 2 == 0 {
+        if fov < 3 || fov.is_multiple_of(2) {
             return None;
         }
         let layers = ((fov - 1) / 2) as usize;

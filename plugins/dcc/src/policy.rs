@@ -63,7 +63,8 @@ pub fn default_weights_path(fov: u32) -> PathBuf {
 /// episodes with the same weights load them once.
 fn load_network(path: &Path, fov: u32) -> Result<Arc<DccNetwork>, WeightsError> {
     type Key = (PathBuf, u64, Option<std::time::SystemTime>, u32);
-    static CACHE: OnceLock<Mutex<Vec<(Key, Arc<DccNetwork>)>>> = OnceLock::new();
+    type Cache = Mutex<Vec<(Key, Arc<DccNetwork>)>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
     let meta = std::fs::metadata(path).ok();
     let key: Key = (
         path.to_path_buf(),

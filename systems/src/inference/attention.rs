@@ -8,6 +8,7 @@
 /// grouped by receiver: receiver r's senders are pairs `offsets[r]..offsets[r + 1]`. Writes
 /// `out` `[receivers × heads·d]`; a receiver without senders gets zeros. Scores are scaled
 /// by 1/√d and the softmax subtracts the maximum first, as PyTorch does.
+#[allow(clippy::too_many_arguments)]
 pub fn attend_senders(
     queries: &[f32],
     keys: &[f32],

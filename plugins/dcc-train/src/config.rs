@@ -461,6 +461,20 @@ mod tests {
     }
 
     #[test]
+    fn every_shipped_config_parses() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../dcc/configs");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "ron") {
+                TrainConfig::load(&p).unwrap_or_else(|e| panic!("{e}"));
+                n += 1;
+            }
+        }
+        assert!(n >= 6, "thesis.ron and cpu-fov{{3..11}}.ron");
+    }
+
+    #[test]
     fn an_even_fov_is_refused_with_the_fix() {
         let e = TrainConfig::from_ron("(fov: 4)", Path::new("c.ron")).unwrap_err();
         let m = e.to_string();

@@ -15,6 +15,7 @@ use crate::config::CurriculumConfig;
 pub struct Curriculum {
     config: CurriculumConfig,
     /// Open settings (agents, side) → solved flags of the last `window` episodes.
+    #[serde(with = "as_pairs")]
     results: BTreeMap<(usize, u32), VecDeque<bool>>,
     /// Settings that have passed.
     passed: Vec<(usize, u32)>,
@@ -127,6 +128,22 @@ impl Curriculum {
     }
 }
 
+/// A map with tuple keys as a list of (key, value) pairs (JSON keys must be strings).
+mod as_pairs {
+    use super::*;
+
+    type Map = BTreeMap<(usize, u32), VecDeque<bool>>;
+
+    pub fn serialize<S: serde::Serializer>(m: &Map, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(m.iter())
+    }
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Map, D::Error> {
+        let v: Vec<((usize, u32), VecDeque<bool>)> = Deserialize::deserialize(d)?;
+        Ok(v.into_iter().collect())
+    }
+}
+
 /// Inverse CDF of triangular(low, mode, high) at u ∈ [0, 1).
 pub fn triangular((low, mode, high): (f64, f64, f64), u: f64) -> f64 {
     if high <= low {
@@ -160,6 +177,14 @@ mod tests {
         assert_eq!(c.settings(), vec![(2, 10), (2, 15), (3, 10)]);
         assert_eq!(c.stage(), 1);
         assert!(c.record((2, 10), true).is_empty());
+    }
+
+    #[test]
+    fn a_curriculum_round_trips_through_json() {
+        let mut c = Curriculum::new(CurriculumConfig::default());
+        c.record((2, 10), true);
+        let text = serde_json::to_string(&c).unwrap();
+        assert_eq!(serde_json::from_str::<Curriculum>(&text).unwrap(), c);
     }
 
     #[test]

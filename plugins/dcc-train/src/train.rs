@@ -251,6 +251,15 @@ impl Trainer {
         self.finish()
     }
 
+    /// Runs imitation rounds until at least `steps` learner steps are done (or the stage
+    /// ends), checkpointing after each; for tests and staged runs.
+    pub fn run_until(&mut self, steps: u64, progress: &dyn Progress) -> Result<(), TrainError> {
+        while self.state.step < steps.min(self.config.imitation.steps) {
+            self.imitation_round(progress)?;
+        }
+        Ok(())
+    }
+
     /// Plays `count` episodes of `specs` in parallel on the learner's threads, in order.
     fn play_all(
         &self,
@@ -663,4 +672,84 @@ fn trim_log(file: &Path, step: u64) -> Result<(), TrainError> {
         }
     }
     panofleet_engine::io::write_bytes_atomic(file, out.as_bytes()).map_err(io_err(file))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny(out: &str) -> TrainConfig {
+        let mut c = TrainConfig {
+            fov: 3,
+            out: out.into(),
+            learner_threads: 2,
+            max_episode_steps: 40,
+            ..Default::default()
+        };
+        c.imitation.steps = 4;
+        c.imitation.refresh_every = 2;
+        c.imitation.episodes_per_round = 2;
+        c.imitation.max_agents = 3;
+        c.imitation.max_size = 10;
+        c.dqn.steps = 3;
+        c.dqn.actors = 1;
+        c.dqn.buffer_capacity = 64;
+        c.dqn.learning_starts = 8;
+        c.learner.batch_size = 4;
+        c.learner.target_update = 2;
+        c
+    }
+
+    fn dir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("panofleet-train-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn a_resumed_imitation_run_ends_with_the_same_weights_as_an_uninterrupted_one() {
+        let mut c = tiny("x");
+        c.dqn.steps = 0;
+        let a = dir("straight");
+        let mut t = Trainer::new(c.clone(), &a, None).unwrap();
+        t.run(&Silent).unwrap();
+        let straight = DccWeights::load(&a.join("weights.safetensors"), 3).unwrap();
+
+        let b = dir("resumed");
+        let mut t = Trainer::new(c.clone(), &b, None).unwrap();
+        t.run_until(2, &Silent).unwrap();
+        assert_eq!(t.state().step, 2);
+        drop(t);
+        let mut t = Trainer::new(c.clone(), &b, None).unwrap();
+        assert_eq!(t.state().step, 2, "resumes from the checkpoint");
+        t.run(&Silent).unwrap();
+        let resumed = DccWeights::load(&b.join("weights.safetensors"), 3).unwrap();
+        assert_eq!(straight.tensors(), resumed.tensors());
+        let log = std::fs::read_to_string(b.join("log.csv")).unwrap();
+        assert!(log.starts_with("step,stage,loss"));
+        let record: TrainingRecord =
+            serde_json::from_str(&std::fs::read_to_string(b.join("record.json")).unwrap()).unwrap();
+        assert_eq!(record.steps, 4);
+        assert_eq!(record.samples, 16);
+        let _ = std::fs::remove_dir_all(&a);
+        let _ = std::fs::remove_dir_all(&b);
+    }
+
+    #[test]
+    fn the_dqn_stage_trains_from_actor_episodes_and_refuses_another_config_on_resume() {
+        let mut c = tiny("x");
+        c.imitation.steps = 0;
+        let d = dir("dqn");
+        let mut t = Trainer::new(c.clone(), &d, None).unwrap();
+        t.run(&Silent).unwrap();
+        assert_eq!(t.state().step, 3);
+        assert!(t.state().episodes >= 1);
+        drop(t);
+        c.seed = 1;
+        let e = Trainer::new(c, &d, None)
+            .err()
+            .expect("another config is refused");
+        assert!(e.to_string().contains("another config"), "{e}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
 }

@@ -16,8 +16,11 @@ use panofleet_systems::inference::{
 use crate::architecture::*;
 use crate::weights::DccWeights;
 
-/// Rows of the per-sample GRU handled by one parallel chunk.
-const GRU_CHUNK_ROWS: usize = 16;
+/// Rows of the per-sample GRU handled by one parallel chunk, by batch size only (never by
+/// thread count): larger chunks amortise `gemm`'s packing of the 768 × 256 weight.
+fn gru_chunk_rows(samples: usize) -> usize {
+    if samples < 128 { 16 } else { 64 }
+}
 
 /// One tick's inputs, by agent id.
 #[derive(Clone, Copy, Debug)]
@@ -526,39 +529,36 @@ impl DccNetwork {
         b.sample_hidden.resize(samples * HIDDEN, 0.0);
         {
             let (latent, agents, hg) = (&b.latent, &b.sample_agent, &b.hidden_gates);
-            parallelism.for_each_chunk_mut(
-                &mut b.sample_hidden,
-                GRU_CHUNK_ROWS * HIDDEN,
-                |c, out| {
-                    let first = c * GRU_CHUNK_ROWS;
-                    let rows = out.len() / HIDDEN;
-                    with_scratch(|gi| {
-                        gi.resize(rows * gates, 0.0);
-                        self.recurrent_latent.forward(
-                            &latent[first * HIDDEN..(first + rows) * HIDDEN],
-                            rows,
-                            gi,
-                        );
-                        for r in 0..rows {
-                            let i = agents[first + r] as usize;
-                            let g = &mut gi[r * gates..(r + 1) * gates];
-                            if let Some(a) = input.last_actions[i] {
-                                let col = &self.recurrent_action
-                                    [a.index() * gates..(a.index() + 1) * gates];
-                                for (x, w) in g.iter_mut().zip(col) {
-                                    *x += w;
-                                }
+            let chunk_rows = gru_chunk_rows(samples);
+            parallelism.for_each_chunk_mut(&mut b.sample_hidden, chunk_rows * HIDDEN, |c, out| {
+                let first = c * chunk_rows;
+                let rows = out.len() / HIDDEN;
+                with_scratch(|gi| {
+                    gi.resize(rows * gates, 0.0);
+                    self.recurrent_latent.forward(
+                        &latent[first * HIDDEN..(first + rows) * HIDDEN],
+                        rows,
+                        gi,
+                    );
+                    for r in 0..rows {
+                        let i = agents[first + r] as usize;
+                        let g = &mut gi[r * gates..(r + 1) * gates];
+                        if let Some(a) = input.last_actions[i] {
+                            let col =
+                                &self.recurrent_action[a.index() * gates..(a.index() + 1) * gates];
+                            for (x, w) in g.iter_mut().zip(col) {
+                                *x += w;
                             }
-                            GruCell::combine(
-                                g,
-                                &hg[i * gates..(i + 1) * gates],
-                                &input.hidden[i * HIDDEN..(i + 1) * HIDDEN],
-                                &mut out[r * HIDDEN..(r + 1) * HIDDEN],
-                            );
                         }
-                    });
-                },
-            );
+                        GruCell::combine(
+                            g,
+                            &hg[i * gates..(i + 1) * gates],
+                            &input.hidden[i * HIDDEN..(i + 1) * HIDDEN],
+                            &mut out[r * HIDDEN..(r + 1) * HIDDEN],
+                        );
+                    }
+                });
+            });
         }
         b.hidden.resize(n * HIDDEN, 0.0);
         for i in 0..n {

@@ -4,7 +4,7 @@
 //! h' = (1 − z) ⊙ n + z ⊙ h.
 
 use super::InferenceError;
-use super::activation::sigmoid;
+use super::activation::{sigmoid, tanh};
 use super::linear::Linear;
 
 /// A GRU cell: input-to-gates and hidden-to-gates layers (`[3H × in]`, `[3H × H]`).
@@ -57,7 +57,7 @@ impl GruCell {
         for k in 0..hs {
             let r = sigmoid(gi[k] + gh[k]);
             let z = sigmoid(gi[hs + k] + gh[hs + k]);
-            let n = (gi[2 * hs + k] + r * gh[2 * hs + k]).tanh();
+            let n = tanh(gi[2 * hs + k] + r * gh[2 * hs + k]);
             out[k] = (1.0 - z) * n + z * h[k];
         }
     }

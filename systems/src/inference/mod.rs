@@ -24,7 +24,7 @@ pub mod norm;
 pub mod scratch;
 pub mod stack;
 
-pub use activation::{Activation, argmax, sigmoid};
+pub use activation::{Activation, argmax, sigmoid, tanh};
 pub use attention::attend_senders;
 pub use conv::Conv2d;
 pub use gru::GruCell;

@@ -372,10 +372,11 @@ impl ConvStack {
                 if rows == 0 {
                     continue;
                 }
-                product.clear();
-                product.resize(rows * cout, 0.0);
+                if product.len() < rows * cout {
+                    product.resize(rows * cout, 0.0);
+                }
                 super::matmul::matmul(
-                    product,
+                    &mut product[..rows * cout],
                     cout,
                     super::matmul::MatRef::row_major(gathered, rows, cin),
                     super::matmul::MatRef::row_major(layer.tap_weights(tap), cin, cout),

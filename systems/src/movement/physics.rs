@@ -17,8 +17,8 @@ const OBSTACLE_TAG: u128 = 1 << 64;
 pub enum ContactWith {
     /// Another robot, by agent id.
     Agent(u32),
-    /// A static obstacle (its index in spawn order).
-    Obstacle(u32),
+    /// A static obstacle (the contact's position says where).
+    Obstacle,
 }
 
 /// A contact found during a tick (one per touching pair per tick).
@@ -65,23 +65,30 @@ impl PhysicsWorld {
             self.rapier.remove_collider(h);
         }
         let s = world_cfg.cell_size;
-        for (k, o) in obstacles.enumerate() {
-            let builder = match o.shape {
-                ObstacleShape::Cell(c) => {
-                    ColliderBuilder::cuboid(s / 2.0, s / 2.0).translation(world_cfg.cell_center(c))
-                }
-                ObstacleShape::Box { min, max } => {
+        let mut cells = Vec::new();
+        let mut builders = Vec::new();
+        for o in obstacles {
+            match o.shape {
+                ObstacleShape::Cell(c) => cells.push(c),
+                ObstacleShape::Box { min, max } => builders.push(
                     ColliderBuilder::cuboid((max.x - min.x) / 2.0, (max.y - min.y) / 2.0)
-                        .translation((min + max) / 2.0)
-                }
+                        .translation((min + max) / 2.0),
+                ),
                 ObstacleShape::Circle { center, radius } => {
-                    ColliderBuilder::ball(radius).translation(center)
+                    builders.push(ColliderBuilder::ball(radius).translation(center))
                 }
-            };
-            let h = self
-                .rapier
-                .colliders
-                .insert(builder.user_data(OBSTACLE_TAG | k as u128));
+            }
+        }
+        // Blocked map cells become a few large rectangles: far fewer leaves for rapier's BVH
+        // to refit every sub-step, the same covered area.
+        for (top, bottom, left, right) in merge_cells(cells) {
+            let (w, h) = ((right - left + 1) as f32 * s, (bottom - top + 1) as f32 * s);
+            let top_left = world_cfg.cell_center(Cell::new(top, left)) + glam::Vec2::new(-s, s) / 2.0;
+            let centre = top_left + glam::Vec2::new(w, -h) / 2.0;
+            builders.push(ColliderBuilder::cuboid(w / 2.0, h / 2.0).translation(centre));
+        }
+        for b in builders {
+            let h = self.rapier.colliders.insert(b.user_data(OBSTACLE_TAG));
             self.obstacles.push(h);
         }
     }
@@ -106,9 +113,35 @@ impl PhysicsWorld {
     }
 }
 
+/// Covers a set of cells with rectangles (top row, bottom row, left col, right col): runs
+/// along each row, then runs with the same columns in consecutive rows merged.
+fn merge_cells(mut cells: Vec<Cell>) -> Vec<(i32, i32, i32, i32)> {
+    cells.sort_unstable();
+    cells.dedup();
+    let mut runs: Vec<(i32, i32, i32)> = Vec::new(); // (row, left, right)
+    for c in cells {
+        match runs.last_mut() {
+            Some(r) if r.0 == c.row && r.2 + 1 == c.col => r.2 = c.col,
+            _ => runs.push((c.row, c.col, c.col)),
+        }
+    }
+    let mut open: std::collections::HashMap<(i32, i32), usize> = std::collections::HashMap::new();
+    let mut rects: Vec<(i32, i32, i32, i32)> = Vec::new();
+    for (row, left, right) in runs {
+        match open.get(&(left, right)).copied() {
+            Some(k) if rects[k].1 + 1 == row => rects[k].1 = row,
+            _ => {
+                open.insert((left, right), rects.len());
+                rects.push((row, row, left, right));
+            }
+        }
+    }
+    rects
+}
+
 fn decode(user_data: u128) -> ContactWith {
     if user_data & OBSTACLE_TAG != 0 {
-        ContactWith::Obstacle((user_data & 0xFFFF_FFFF) as u32)
+        ContactWith::Obstacle
     } else {
         ContactWith::Agent(user_data as u32)
     }
@@ -152,7 +185,10 @@ pub fn check_physical_contacts(
         for (i, b) in bodies.iter().enumerate() {
             let p = b.3.sample(t).position.as_vec2();
             if let Some(c) = physics.rapier.colliders.get_mut(physics.agents[i]) {
-                c.set_translation(p);
+                // Only moved bodies are marked modified, so rapier refits just those.
+                if c.translation() != p {
+                    c.set_translation(p);
+                }
             }
         }
         physics.rapier.detect_collisions(&(), &());
@@ -166,8 +202,8 @@ pub fn check_physical_contacts(
                     let mid = (c1.translation() + c2.translation()) / 2.0;
                     (x.min(y), ContactWith::Agent(x.max(y)), mid)
                 }
-                (ContactWith::Agent(x), o @ ContactWith::Obstacle(_)) => (x, o, c1.translation()),
-                (o @ ContactWith::Obstacle(_), ContactWith::Agent(x)) => (x, o, c2.translation()),
+                (ContactWith::Agent(x), o @ ContactWith::Obstacle) => (x, o, c1.translation()),
+                (o @ ContactWith::Obstacle, ContactWith::Agent(x)) => (x, o, c2.translation()),
                 _ => continue,
             };
             found.entry((agent, other)).or_insert((t, pos));
@@ -194,5 +230,22 @@ pub fn check_physical_contacts(
         if let Some(n) = per_agent.get(&id.0) {
             stats.physical_collisions += n;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merged_rectangles_cover_exactly_the_cells() {
+        let cells: Vec<Cell> = [(0, 0), (0, 1), (1, 0), (1, 1), (1, 3), (2, 3), (3, 0)]
+            .iter()
+            .map(|&(r, c)| Cell::new(r, c))
+            .collect();
+        let rects = merge_cells(cells.clone());
+        assert_eq!(rects, vec![(0, 1, 0, 1), (1, 2, 3, 3), (3, 3, 0, 0)]);
+        let covered: usize = rects.iter().map(|r| ((r.1 - r.0 + 1) * (r.3 - r.2 + 1)) as usize).sum();
+        assert_eq!(covered, cells.len());
     }
 }

@@ -6,7 +6,7 @@
 //!   ratios to l = 3 (the thesis's Table 2.2).
 //!
 //! `cargo run --release -p panofleet-dcc --example dcc_bench -- [encoder|step|fov|broadcast|all]
-//!  [--threads N] [--instances K] [--shared DIR]`
+//!  [--threads N] [--instances K] [--shared DIR] [--only AGENTS]`
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -20,6 +20,7 @@ struct Options {
     threads: usize,
     instances: u32,
     shared: PathBuf,
+    only: Option<usize>,
 }
 
 fn main() {
@@ -27,6 +28,7 @@ fn main() {
         section: "all".into(),
         threads: 2,
         instances: 10,
+        only: None,
         shared: std::env::var_os("PANOFLEET_SHARED")
             .map_or_else(|| PathBuf::from("../shared"), PathBuf::from),
     };
@@ -46,6 +48,7 @@ fn main() {
                     .expect("--instances K")
             }
             "--shared" => o.shared = PathBuf::from(args.next().expect("--shared DIR")),
+            "--only" => o.only = args.next().and_then(|v| v.parse().ok()),
             s => o.section = s.to_string(),
         }
     }
@@ -210,6 +213,9 @@ fn steps(o: &Options) {
     for (size, agents, reference_ms) in
         [(40, 4, 2.3), (40, 16, 6.6), (40, 64, 40.0), (80, 128, 71.0)]
     {
+        if o.only.is_some_and(|n| n != agents) {
+            continue;
+        }
         for mode in [Counterfactuals::Delta, Counterfactuals::Full] {
             let s = run_instances_with(o, size, agents, 9, &policy, 256, mode);
             let ms = s.policy_secs / s.ticks as f64 * 1e3;

@@ -151,7 +151,7 @@ fn dcc(args: &[String]) {
                     agents: t.agents,
                 };
                 for (p, policy) in policies.iter().enumerate() {
-                    let steps = if p == 2 { 1_000_000 } else { max_steps };
+                    let steps = if p == 2 { 10_000 } else { max_steps };
                     let (solved, soc, lb, time, report) = run_episode(&instance, policy, steps);
                     let row = &mut rows[p];
                     row.episodes += 1;
@@ -220,28 +220,37 @@ fn pibt_until_solved(
 fn movingai(args: &[String]) {
     let root = data_dir().join("movingai");
     let scenarios = list(args, "--scenarios", &[1]);
-    let budget: u64 = arg(args, "--iterations").unwrap_or(SearchConfig::default().iterations);
-    let refine: u64 = arg(args, "--refine-iterations").unwrap_or(0);
+    let defaults = SearchConfig::default();
+    let config = SearchConfig {
+        iterations: arg(args, "--iterations").unwrap_or(defaults.iterations),
+        refine_iterations: arg(args, "--refine-iterations").unwrap_or(defaults.refine_iterations),
+        lns: panofleet_lacam::RefineConfig {
+            iterations: arg(args, "--lns-iterations").unwrap_or(defaults.lns.iterations),
+            group: defaults.lns.group,
+        },
+        ..defaults
+    };
     println!(
-        "MovingAI maps, scenarios {scenarios:?} (first N lines); LaCAM iterations {budget}, refine iterations {refine}; PIBT ticks until solved (at most 5000)\n"
+        "MovingAI maps, scenarios {scenarios:?} (first N lines of each); LaCAM iterations {}, LaCAM* iterations {}, LNS rounds {}; PIBT ticks until solved (at most 5000); medians of times, means of SoC/LB over solved\n",
+        config.iterations, config.refine_iterations, config.lns.iterations
     );
     println!(
-        "| map | agents | LaCAM solved | LaCAM ms (first solution) | LaCAM SoC/LB | PIBT solved | PIBT ms (all ticks) | PIBT µs/tick | PIBT SoC/LB | PIBT+swap solved | PIBT+swap ms | PIBT+swap SoC/LB |"
+        "| map | agents | LaCAM solved | first solution ms | first SoC/LB | refined total ms | refined SoC/LB | PIBT solved | PIBT ms | PIBT µs/tick | PIBT SoC/LB | PIBT+swap solved | PIBT+swap ms | PIBT+swap SoC/LB |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (name, counts) in [
         ("random-32-32-20", &[100usize, 200, 400][..]),
         ("warehouse-10-20-10-2-1", &[100, 500, 1000][..]),
     ] {
         let map = read_map(&root.join(name).join(format!("{name}.map"))).expect("map");
+        let graph = GridGraph::new(&map);
         for &n in counts {
-            let mut lacam_ms = Vec::new();
-            let mut lacam_ratio = Vec::new();
+            let mut first_ms = Vec::new();
+            let mut first_ratio = Vec::new();
+            let mut total_ms = Vec::new();
+            let mut best_ratio = Vec::new();
             let mut lacam_solved = 0;
-            let mut pibt = [
-                (0usize, Vec::new(), Vec::new(), Vec::new()),
-                (0, Vec::new(), Vec::new(), Vec::new()),
-            ];
+            let mut pibt: [(usize, Vec<f64>, Vec<f64>, Vec<f64>); 2] = Default::default();
             for &k in &scenarios {
                 let scen = read_scen(&root.join(name).join(format!("{name}-random-{k}.scen")))
                     .expect("scen");
@@ -249,7 +258,6 @@ fn movingai(args: &[String]) {
                     starts: scen[..n].iter().map(|e| e.start).collect(),
                     goals: scen[..n].iter().map(|e| e.goal).collect(),
                 };
-                let graph = GridGraph::new(&map);
                 let tables: Vec<std::sync::Arc<DistanceTable>> = agents
                     .goals
                     .iter()
@@ -269,15 +277,8 @@ fn movingai(args: &[String]) {
                     distances: &slices,
                     goals: &goals,
                 };
-                let config = SearchConfig {
-                    refine: refine > 0,
-                    iterations: budget,
-                    refine_iterations: refine,
-                    memory_limit: 4 << 30,
-                    ..SearchConfig::default()
-                };
                 let outcome = solve(&problem, &starts, &config, 0);
-                if let Some(plan) = &outcome.best {
+                let check = |plan: &panofleet_lacam::Plan| {
                     let paths: Vec<Vec<Cell>> = (0..n)
                         .map(|i| {
                             (0..plan.len())
@@ -285,17 +286,23 @@ fn movingai(args: &[String]) {
                                 .collect()
                         })
                         .collect();
-                    let report = validate_paths(
+                    validate_paths(
                         &map,
                         &agents.starts,
                         &agents.goals,
                         &paths,
                         GoalRule::Required,
                     )
-                    .expect("valid LaCAM plan");
+                    .expect("valid LaCAM plan")
+                    .sum_of_costs as f64
+                        / lb as f64
+                };
+                if let (Some(first), Some(best)) = (&outcome.first, &outcome.best) {
                     lacam_solved += 1;
-                    lacam_ratio.push(report.sum_of_costs as f64 / lb as f64);
-                    lacam_ms.push(outcome.first_time.as_secs_f64() * 1e3);
+                    first_ratio.push(check(first));
+                    best_ratio.push(check(best));
+                    first_ms.push(outcome.first_time.as_secs_f64() * 1e3);
+                    total_ms.push(outcome.time.as_secs_f64() * 1e3);
                 }
                 for (s, swap) in [false, true].into_iter().enumerate() {
                     let (paths, time) = pibt_until_solved(&map, &agents, &tables, swap, 5000);
@@ -320,9 +327,11 @@ fn movingai(args: &[String]) {
             let total = scenarios.len();
             let [p0, p1] = &mut pibt;
             println!(
-                "| {name} | {n} | {lacam_solved}/{total} | {:.1} | {:.3} | {}/{total} | {:.1} | {:.0} | {:.3} | {}/{total} | {:.1} | {:.3} |",
-                median(&mut lacam_ms),
-                mean(&lacam_ratio),
+                "| {name} | {n} | {lacam_solved}/{total} | {:.1} | {:.3} | {:.1} | {:.3} | {}/{total} | {:.1} | {:.0} | {:.3} | {}/{total} | {:.1} | {:.3} |",
+                median(&mut first_ms),
+                mean(&first_ratio),
+                median(&mut total_ms),
+                mean(&best_ratio),
                 p0.0,
                 median(&mut p0.1),
                 median(&mut p0.3),
@@ -342,7 +351,7 @@ fn main() {
         Some("movingai") => movingai(&args),
         _ => {
             eprintln!(
-                "usage: measure dcc [--sizes 40,80] [--instances 100] [--max-steps 256] [--lacam 'Lacam()'] | measure movingai [--scenarios 1,2] [--iterations N] [--refine-iterations N]"
+                "usage: measure dcc [--sizes 40,80] [--instances 100] [--max-steps 256] [--lacam 'Lacam()'] | measure movingai [--scenarios 1,2] [--iterations N] [--refine-iterations N] [--lns-iterations N]"
             );
             std::process::exit(2);
         }

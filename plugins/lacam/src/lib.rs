@@ -252,17 +252,37 @@ pub fn follow_lacam_plan(
     mut actions: ResMut<Actions>,
 ) {
     let st = &mut *state;
+    if st.fallback.is_none() && !plan_if_needed(st, &mut report, &index, &grid, &distances) {
+        st.fallback = Some(PibtStepper::new(index.len(), st.seed, st.settings.swap));
+    }
     if let Some(fallback) = &mut st.fallback {
-        fallback.step(
-            &grid.map,
-            grid.version,
-            &index.positions,
-            &index.goals,
-            &distances.tables,
-            &mut actions.0,
-        );
+        fallback.step_world(&index, &grid, &distances, &mut actions);
         return;
     }
+    let graph = &st.graph.as_ref().expect("built when planning").1;
+    let plan = st.plan.as_ref().expect("planned above");
+    if st.cursor + 1 < plan.len() {
+        let next = plan.config(st.cursor + 1);
+        for (i, a) in actions.0.iter_mut().enumerate() {
+            *a = index.positions[i]
+                .action_to(graph.cell(next[i]))
+                .expect("plans move to neighbours");
+        }
+        st.cursor += 1;
+    } else {
+        actions.0.fill(Action::Stay);
+    }
+}
+
+/// Makes sure there is a plan that starts where the agents are (planning again when they
+/// left it or the grid changed); false when the search found none.
+fn plan_if_needed(
+    st: &mut LacamState,
+    report: &mut LacamReport,
+    index: &AgentIndex,
+    grid: &OccupancyGrid,
+    distances: &GoalDistances,
+) -> bool {
     if st.graph.as_ref().is_none_or(|(v, _)| *v != grid.version) {
         st.graph = Some((grid.version, GridGraph::new(&grid.map)));
         st.plan = None;
@@ -277,47 +297,24 @@ pub fn follow_lacam_plan(
         .plan
         .as_ref()
         .is_some_and(|p| st.cursor < p.len() && p.config(st.cursor) == st.here.as_slice());
-    if !on_plan {
-        if report.planned {
-            report.replans += 1;
-        }
-        let tables: Vec<&[u32]> = distances.tables.iter().map(|t| t.as_slice()).collect();
-        let problem = PlanningProblem {
-            graph,
-            distances: &tables,
-            goals: &st.goals,
-        };
-        let seed = st.seed ^ (report.replans as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-        let outcome = solve(&problem, &st.here, &st.settings.search_config(), seed);
-        record(&mut report, &outcome, &problem, &st.here);
-        st.cursor = 0;
-        st.plan = outcome.best;
-        if st.plan.is_none() {
-            let mut fallback = PibtStepper::new(index.len(), st.seed, st.settings.swap);
-            fallback.step(
-                &grid.map,
-                grid.version,
-                &index.positions,
-                &index.goals,
-                &distances.tables,
-                &mut actions.0,
-            );
-            st.fallback = Some(fallback);
-            return;
-        }
+    if on_plan {
+        return true;
     }
-    let plan = st.plan.as_ref().expect("planned above");
-    if st.cursor + 1 < plan.len() {
-        let next = plan.config(st.cursor + 1);
-        for (i, a) in actions.0.iter_mut().enumerate() {
-            *a = index.positions[i]
-                .action_to(graph.cell(next[i]))
-                .expect("plans move to neighbours");
-        }
-        st.cursor += 1;
-    } else {
-        actions.0.fill(Action::Stay);
+    if report.planned {
+        report.replans += 1;
     }
+    let tables: Vec<&[u32]> = distances.tables.iter().map(|t| t.as_slice()).collect();
+    let problem = PlanningProblem {
+        graph,
+        distances: &tables,
+        goals: &st.goals,
+    };
+    let seed = st.seed ^ (report.replans as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    let outcome = solve(&problem, &st.here, &st.settings.search_config(), seed);
+    record(report, &outcome, &problem, &st.here);
+    st.cursor = 0;
+    st.plan = outcome.best;
+    st.plan.is_some()
 }
 
 fn record(

@@ -354,59 +354,56 @@ mod tests {
     use panofleet_engine::prelude::{Cell, DistanceTable, GridMap};
     use panofleet_engine::rng::stream;
 
-    fn setup(map: &GridMap, goals: &[Cell]) -> (GridGraph, Vec<DistanceTable>, Vec<u32>) {
-        let g = GridGraph::new(map);
-        let t: Vec<DistanceTable> = goals
+    /// Calls `f` with the planning problem of `goals` on `map`.
+    fn with_problem(map: &GridMap, goals: &[Cell], f: impl FnOnce(&PlanningProblem<'_>)) {
+        let graph = GridGraph::new(map);
+        let tables: Vec<DistanceTable> = goals
             .iter()
             .map(|c| DistanceTable::compute(map, *c))
             .collect();
-        let goal_index = goals.iter().map(|c| g.index(*c)).collect();
-        (g, t, goal_index)
+        let distances: Vec<&[u32]> = tables.iter().map(|t| t.as_slice()).collect();
+        let goal_index: Vec<u32> = goals.iter().map(|c| graph.index(*c)).collect();
+        f(&PlanningProblem {
+            graph: &graph,
+            distances: &distances,
+            goals: &goal_index,
+        });
     }
 
     #[test]
     fn lower_agent_makes_room_for_higher() {
-        // Corridor 0 1 2 3 with a pocket below 2: agent 0 at col 0 goes to col 3, agent 1
-        // at col 1 stays... but must make room.
+        // A corridor of four cells with a pocket below the third: agent 0 (higher) goes from
+        // the left end to the right end through agent 1, which sits on its goal in its way and
+        // must step aside (not back into agent 0: that would be a swap).
         let mut map = GridMap::new(2, 4);
         for c in [0, 1, 3] {
             map.set_blocked(Cell::new(1, c), true);
         }
-        let goals = [Cell::new(0, 3), Cell::new(0, 1)];
-        let (g, t, gi) = setup(&map, &goals);
-        let d: Vec<&[u32]> = t.iter().map(|t| t.as_slice()).collect();
-        let p = PlanningProblem {
-            graph: &g,
-            distances: &d,
-            goals: &gi,
-        };
-        let from = [g.index(Cell::new(0, 0)), g.index(Cell::new(0, 1))];
-        let mut out = [0; 2];
-        let mut generator = ConfigGenerator::new(false);
-        let mut ties = SharedStream(stream(0, "test", 0));
-        assert!(generator.generate(&p, &from, &[0, 1], &[], &mut ties, &mut out));
-        assert_eq!(out[0], from[1]);
-        assert_eq!(out[1], g.index(Cell::new(0, 2)));
+        with_problem(&map, &[Cell::new(0, 3), Cell::new(0, 1)], |p| {
+            let g = p.graph;
+            let from = [g.index(Cell::new(0, 0)), g.index(Cell::new(0, 1))];
+            let mut out = [0; 2];
+            let mut generator = ConfigGenerator::new(false);
+            let mut ties = SharedStream(stream(0, "test", 0));
+            assert!(generator.generate(p, &from, &[0, 1], &[], &mut ties, &mut out));
+            assert_eq!(out[0], from[1]);
+            assert_eq!(out[1], g.index(Cell::new(0, 2)));
+        });
     }
 
     #[test]
-    fn colliding_constraints_fail() {
+    fn colliding_constraints_fail_and_leave_the_buffers_clean() {
         let map = GridMap::new(1, 3);
-        let goals = [Cell::new(0, 2), Cell::new(0, 0)];
-        let (g, t, gi) = setup(&map, &goals);
-        let d: Vec<&[u32]> = t.iter().map(|t| t.as_slice()).collect();
-        let p = PlanningProblem {
-            graph: &g,
-            distances: &d,
-            goals: &gi,
-        };
-        let mut generator = ConfigGenerator::new(false);
-        let mut ties = SharedStream(stream(0, "test", 0));
-        let mut out = [0; 2];
-        // Both constrained onto the middle cell.
-        assert!(!generator.generate(&p, &[0, 2], &[0, 1], &[(0, 1), (1, 1)], &mut ties, &mut out));
-        // The scratch is clean again: an unconstrained call succeeds.
-        assert!(generator.generate(&p, &[0, 2], &[0, 1], &[], &mut ties, &mut out));
-        assert_ne!(out[0], out[1]);
+        with_problem(&map, &[Cell::new(0, 2), Cell::new(0, 0)], |p| {
+            let mut generator = ConfigGenerator::new(false);
+            let mut ties = SharedStream(stream(0, "test", 0));
+            let mut out = [0; 2];
+            // Both constrained onto the middle cell.
+            let both = [(0, 1), (1, 1)];
+            assert!(!generator.generate(p, &[0, 2], &[0, 1], &both, &mut ties, &mut out));
+            // An unconstrained call succeeds afterwards.
+            assert!(generator.generate(p, &[0, 2], &[0, 1], &[], &mut ties, &mut out));
+            assert_ne!(out[0], out[1]);
+        });
     }
 }

@@ -89,12 +89,5 @@ pub fn choose_pibt_actions(
     mut state: ResMut<PibtState>,
     mut actions: ResMut<Actions>,
 ) {
-    state.0.step(
-        &grid.map,
-        grid.version,
-        &index.positions,
-        &index.goals,
-        &distances.tables,
-        &mut actions.0,
-    );
+    state.0.step_world(&index, &grid, &distances, &mut actions);
 }

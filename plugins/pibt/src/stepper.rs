@@ -5,7 +5,9 @@
 
 use std::sync::Arc;
 
-use panofleet_engine::prelude::{Action, Cell, DistanceTable, GridMap};
+use panofleet_engine::prelude::{
+    Action, Actions, AgentIndex, Cell, DistanceTable, GoalDistances, GridMap, OccupancyGrid,
+};
 use panofleet_engine::rng::stream;
 use rand::Rng;
 
@@ -94,6 +96,25 @@ impl PibtStepper {
     /// The agents from highest to lowest priority, as of the last [`PibtStepper::step`].
     pub fn order(&self) -> &[u32] {
         &self.order
+    }
+
+    /// One tick on the world's resources: the agents of `index` on `grid`, their goal
+    /// distance tables, the joint action into `actions`.
+    pub fn step_world(
+        &mut self,
+        index: &AgentIndex,
+        grid: &OccupancyGrid,
+        distances: &GoalDistances,
+        actions: &mut Actions,
+    ) {
+        self.step(
+            &grid.map,
+            grid.version,
+            &index.positions,
+            &index.goals,
+            &distances.tables,
+            &mut actions.0,
+        );
     }
 
     /// One tick: updates priorities from `positions` and writes each agent's action. The

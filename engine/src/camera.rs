@@ -194,7 +194,7 @@ impl CaptureSchedule {
         match *self {
             CaptureSchedule::EveryTicks(k) => {
                 let tick = tick_start_ns.checked_div(tick_ns).unwrap_or(0);
-                if tick % k.max(1) as u64 == 0 {
+                if tick.is_multiple_of(k.max(1) as u64) {
                     out.push(at(0));
                 }
             }
@@ -644,7 +644,7 @@ impl CameraSpec {
             MountSpec::Stand { x, y, heading_deg } => {
                 let p = Vec2::new(x, y);
                 let cell = world.cell_at(p);
-                if !map.contains(cell) || !(x.is_finite() && y.is_finite()) {
+                if !map.contains(cell) || !x.is_finite() || !y.is_finite() {
                     return Err(scene.error(
                         &f("mount"),
                         format!("the stand at ({x}, {y}) m is outside the map"),
@@ -727,7 +727,10 @@ impl CameraSpec {
                                     2.0 * ((v.height as f32 - 1.0) / (2.0 * fx)).atan()
                                 }
                             };
-                            if !(v.pitch_deg.abs() <= 90.0) || !v.yaw_deg.is_finite() {
+                            if v.pitch_deg.is_nan()
+                                || v.pitch_deg.abs() > 90.0
+                                || !v.yaw_deg.is_finite()
+                            {
                                 return Err(scene.error(
                                     &vf("pitch_deg"),
                                     "yaw must be finite and pitch within [-90, 90] degrees",

@@ -13,8 +13,8 @@ use panofleet_capture::{CapturePlugin, CaptureRig};
 use panofleet_engine::camera::{CameraPlacement, ViewSpec};
 use panofleet_engine::prelude::*;
 use panofleet_systems::render::{
-    Footprint, PinholeIntrinsics, RenderContext, SamplingMap, SamplingMapCache, SemanticLabel,
-    Solid, Surface, render_erp, render_pinhole,
+    Footprint, PinholeIntrinsics, RenderContext, SamplingMapCache, SemanticLabel, Solid, Surface,
+    render_erp, render_pinhole,
 };
 
 struct Policies;
@@ -139,19 +139,7 @@ fn main() {
         let par = Parallelism::with_threads(threads);
         let (med, min) = time(reps * 4, || plan.sample_rgb(&erp.rgb, &mut outs, &par));
         println!(
-            "ERP 1920x960 -> four 512x512 views (bilinear, RGB), {threads} thread(s): {med:6.3} / {min:6.3} ms per ERP (one shared map, built once in {build_ms:.1} ms)"
-        );
-        let separate: Vec<SamplingMap> = views
-            .iter()
-            .map(|v| SamplingMap::new(1920, 960, v))
-            .collect();
-        let (med, min) = time(reps * 4, || {
-            for (m, o) in separate.iter().zip(outs.iter_mut()) {
-                m.sample_rgb(&erp.rgb, o, &par);
-            }
-        });
-        println!(
-            "ERP 1920x960 -> four 512x512 views, one map per view,      {threads} thread(s): {med:6.3} / {min:6.3} ms per ERP"
+            "ERP 1920x960 -> four 512x512 views (bilinear, RGB), {threads} thread(s): {med:6.3} / {min:6.3} ms per ERP (maps built once in {build_ms:.1} ms)"
         );
     }
     if let Some(p) = std::env::args().skip_while(|a| a != "--write-erp").nth(1) {

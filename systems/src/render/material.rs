@@ -395,7 +395,7 @@ impl Shader {
                 // A poster on some faces (vertical faces only).
                 if sp.n.z.abs() < 0.5 && sp.face.y > 0.3 {
                     let h = hash1(sp.key ^ seed);
-                    if h % 3 == 0 {
+                    if h.is_multiple_of(3) {
                         c = self.poster(c, sp, h);
                     }
                 }

@@ -204,11 +204,9 @@ fn render(
                 for rr in 0..rows {
                     let r = pi * ROWS_PER_CHUNK + rr;
                     let t = row_tan[r];
-                    for c in 0..w {
-                        let scale = cols.scale[c];
+                    let columns = cols.scale.iter().zip(&cols.dirs).zip(&spans);
+                    for (c, ((&scale, &dir), list)) in columns.enumerate() {
                         let slope = t * scale;
-                        let dir = cols.dirs[c];
-                        let list = &spans[c];
                         let (s, part) = geom.hit(list, zc, slope);
                         let range_factor = (1.0 + slope * slope).sqrt();
                         let range = s * range_factor;

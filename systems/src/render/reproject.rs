@@ -36,8 +36,6 @@ pub struct SamplingMap {
     /// ERP indices of the four taps (top-left, top-right, bottom-left, bottom-right) of
     /// pixels across the ±180° seam or a pole.
     seams: Vec<[u32; 4]>,
-    /// Per output pixel: the ERP column of the top-left tap (0..W).
-    col: Vec<u16>,
     /// Per output pixel: the nearest ERP pixel (labels).
     nearest: Vec<u32>,
     /// Per output pixel: z-depth per metre of range (cosine to the optical axis).
@@ -83,7 +81,6 @@ impl SamplingMap {
             base: Vec::with_capacity(n),
             frac: Vec::with_capacity(n),
             seams: Vec::new(),
-            col: Vec::with_capacity(n),
             nearest: Vec::with_capacity(n),
             z_per_range: Vec::with_capacity(n),
         };
@@ -124,7 +121,6 @@ impl SamplingMap {
                     ]);
                 }
                 map.frac.push(fx | fy << 8);
-                map.col.push(x0.rem_euclid(ew) as u16);
                 map.nearest
                     .push(index(cx.round() as i64, cy.round() as i64));
                 map.z_per_range.push((1.0 / cam.length()) as f32);
@@ -180,7 +176,7 @@ impl SamplingMap {
     }
 
     /// Bilinear RGB of the output pixels `k0..k0 + out.len() / 3`.
-    fn sample_rgb_from(&self, erp: &[u8], out: &mut [u8], k0: usize) {
+    pub fn sample_rgb_from(&self, erp: &[u8], out: &mut [u8], k0: usize) {
         let ew3 = self.erp_width as usize * 3;
         let n = out.len() / 3;
         let base = &self.base[k0..k0 + n];
@@ -210,135 +206,6 @@ impl SamplingMap {
                     px[ch] = ((t * gy + u * fy + 32768) >> 16) as u8;
                 }
             }
-        }
-    }
-
-    /// ERP pixel index `i` moved right by `shift` columns (wrapping).
-    #[inline]
-    fn shift_index(&self, i: u32, shift: u32) -> usize {
-        if shift == 0 {
-            return i as usize;
-        }
-        let w = self.erp_width;
-        let (row, col) = (i / w, i % w);
-        (row * w + (col + shift) % w) as usize
-    }
-
-    /// The four taps of output pixel `k` in a view turned by `shift` ERP columns.
-    #[inline]
-    fn taps_shifted(&self, k: usize, shift: u32) -> [usize; 4] {
-        let b = self.base[k];
-        let w = self.erp_width as usize;
-        if b & SEAM == 0 {
-            let x0 = self.col[k] as usize;
-            let row = b as usize - x0;
-            let mut x = x0 + shift as usize;
-            if x >= w {
-                x -= w;
-            }
-            let x1 = if x + 1 == w { 0 } else { x + 1 };
-            [row + x, row + x1, row + w + x, row + w + x1]
-        } else {
-            let s = self.seams[(b & !SEAM) as usize];
-            s.map(|t| self.shift_index(t, shift))
-        }
-    }
-
-    /// Bilinear RGB of output pixels `k0..` in a view turned by `shift` ERP columns.
-    fn sample_rgb_shifted(&self, erp: &[u8], out: &mut [u8], k0: usize, shift: u32) {
-        if shift == 0 {
-            return self.sample_rgb_from(erp, out, k0);
-        }
-        let w = self.erp_width as usize;
-        let ew3 = w * 3;
-        let n = out.len() / 3;
-        let base = &self.base[k0..k0 + n];
-        let frac = &self.frac[k0..k0 + n];
-        let col = &self.col[k0..k0 + n];
-        let shift = shift as usize;
-        for k in 0..n {
-            let b = base[k];
-            let f = frac[k] as u32;
-            let (fx, fy) = (f & 0xff, f >> 8);
-            let (gx, gy) = (256 - fx, 256 - fy);
-            let px = &mut out[k * 3..k * 3 + 3];
-            let x0 = col[k] as usize;
-            let mut x = x0 + shift;
-            if x >= w {
-                x -= w;
-            }
-            if b & SEAM == 0 && x + 1 < w {
-                let i = (b as usize - x0 + x) * 3;
-                let top = &erp[i..i + 6];
-                let bottom = &erp[i + ew3..i + ew3 + 6];
-                for ch in 0..3 {
-                    let t = top[ch] as u32 * gx + top[ch + 3] as u32 * fx;
-                    let u = bottom[ch] as u32 * gx + bottom[ch + 3] as u32 * fx;
-                    px[ch] = ((t * gy + u * fy + 32768) >> 16) as u8;
-                }
-            } else {
-                let s = self.taps_shifted(k0 + k, shift as u32);
-                let p = |i: usize| &erp[i * 3..i * 3 + 3];
-                let (a, bb, c, d) = (p(s[0]), p(s[1]), p(s[2]), p(s[3]));
-                for ch in 0..3 {
-                    let t = a[ch] as u32 * gx + bb[ch] as u32 * fx;
-                    let u = c[ch] as u32 * gx + d[ch] as u32 * fx;
-                    px[ch] = ((t * gy + u * fy + 32768) >> 16) as u8;
-                }
-            }
-        }
-    }
-
-    /// Bilinear RGB of several views at once that are this view turned by `shifts[i]` ERP
-    /// columns (the four horizontal views of a W divisible by 4): the map is read once per
-    /// block of rows for all of them.
-    pub fn sample_rgb_turned(
-        &self,
-        erp: &[u8],
-        shifts: &[u32],
-        outs: &mut [&mut [u8]],
-        parallelism: &Parallelism,
-    ) {
-        let w = self.width() as usize;
-        let len = ROWS_PER_CHUNK * w * 3;
-        assert_eq!(erp.len(), (self.erp_width * self.erp_height * 3) as usize);
-        assert_eq!(shifts.len(), outs.len());
-        let chunks = (self.height() as usize).div_ceil(ROWS_PER_CHUNK);
-        let mut parts: Vec<Vec<&mut [u8]>> = (0..chunks).map(|_| Vec::new()).collect();
-        for o in outs.iter_mut() {
-            assert_eq!(o.len(), w * self.height() as usize * 3);
-            for (ci, c) in o.chunks_mut(len).enumerate() {
-                parts[ci].push(c);
-            }
-        }
-        parallelism.for_each_chunk_mut(&mut parts, 1, |ci, part| {
-            for (o, &s) in part[0].iter_mut().zip(shifts) {
-                self.sample_rgb_shifted(erp, o, ci * ROWS_PER_CHUNK * w, s);
-            }
-        });
-    }
-
-    /// Depth (z-depth) and labels of a view turned by `shift` ERP columns; see
-    /// [`SamplingMap::sample_depth`].
-    pub fn sample_depth_labels_turned(
-        &self,
-        erp_range: &[f32],
-        erp_labels: &[u8],
-        shift: u32,
-        depth: &mut [f32],
-        labels: &mut [u8],
-    ) {
-        for k in 0..depth.len() {
-            let t = self.taps_shifted(k, shift);
-            let v = [
-                erp_range[t[0]],
-                erp_range[t[1]],
-                erp_range[t[2]],
-                erp_range[t[3]],
-            ];
-            let near = self.shift_index(self.nearest[k], shift);
-            depth[k] = guarded_bilinear(v, self.weights(k), erp_range[near]) * self.z_per_range[k];
-            labels[k] = erp_labels[near];
         }
     }
 
@@ -423,109 +290,60 @@ impl MapKey {
     }
 }
 
-/// How a list of views is sampled: views that differ only by a yaw of whole ERP columns
-/// share one map (the four horizontal views of the thesis), the others have their own.
+/// The sampling maps of a camera's list of views, applied together: the rows of all views
+/// are spread over the threads as one job list.
 #[derive(Clone, Debug)]
 pub struct ViewPlan {
-    /// (map, members as (view index, shift in ERP columns)).
-    groups: Vec<(Arc<SamplingMap>, Vec<(usize, u32)>)>,
-    /// Intrinsics of each view.
-    intrinsics: Vec<PinholeIntrinsics>,
+    /// The map of each view.
+    maps: Vec<Arc<SamplingMap>>,
 }
 
 impl ViewPlan {
-    /// Groups `views` for `erp_width × erp_height` frames, building maps through `cache`.
-    fn new(
-        cache: &mut SamplingMapCache,
-        erp_width: u32,
-        erp_height: u32,
-        views: &[ViewSpec],
-    ) -> Self {
-        let mut groups: Vec<(Arc<SamplingMap>, ViewSpec, Vec<(usize, u32)>)> = Vec::new();
-        for (i, v) in views.iter().enumerate() {
-            let member = groups.iter_mut().find_map(|(_, base, members)| {
-                let same = base.pitch == v.pitch
-                    && base.fov_h == v.fov_h
-                    && base.fov_v == v.fov_v
-                    && base.width == v.width
-                    && base.height == v.height;
-                let cols =
-                    (v.yaw as f64 - base.yaw as f64) / std::f64::consts::TAU * erp_width as f64;
-                let shift = cols.round();
-                (same && (cols - shift).abs() < 1e-3)
-                    .then(|| (shift as i64).rem_euclid(erp_width as i64) as u32)
-                    .map(|s| (members, s))
-            });
-            match member {
-                Some((members, s)) => members.push((i, s)),
-                None => groups.push((cache.get(erp_width, erp_height, v), v.clone(), vec![(i, 0)])),
-            }
-        }
-        Self {
-            groups: groups
-                .into_iter()
-                .map(|(m, _, members)| (m, members))
-                .collect(),
-            intrinsics: views.iter().map(PinholeIntrinsics::of_view).collect(),
-        }
-    }
-
     /// Number of views.
     pub fn len(&self) -> usize {
-        self.intrinsics.len()
+        self.maps.len()
     }
 
     /// True when there are no views.
     pub fn is_empty(&self) -> bool {
-        self.intrinsics.is_empty()
+        self.maps.is_empty()
     }
 
     /// Intrinsics of view `i`.
     pub fn intrinsics(&self, i: usize) -> PinholeIntrinsics {
-        self.intrinsics[i]
-    }
-
-    /// Number of distinct sampling maps.
-    pub fn maps(&self) -> usize {
-        self.groups.len()
+        self.maps[i].intrinsics
     }
 
     /// Bilinear RGB of every view (`outs[i]` sized for view i).
     pub fn sample_rgb(&self, erp: &[u8], outs: &mut [Vec<u8>], parallelism: &Parallelism) {
-        let mut slots: Vec<Option<&mut Vec<u8>>> = outs.iter_mut().map(Some).collect();
-        for (map, members) in &self.groups {
-            let shifts: Vec<u32> = members.iter().map(|m| m.1).collect();
-            let mut group: Vec<&mut [u8]> = members
-                .iter()
-                .map(|m| slots[m.0].take().expect("each view once").as_mut_slice())
-                .collect();
-            map.sample_rgb_turned(erp, &shifts, &mut group, parallelism);
+        let mut jobs: Vec<(usize, usize, &mut [u8])> = Vec::new();
+        for (v, (map, out)) in self.maps.iter().zip(outs.iter_mut()).enumerate() {
+            let w = map.width() as usize;
+            assert_eq!(erp.len(), (map.erp_width * map.erp_height * 3) as usize);
+            assert_eq!(out.len(), w * map.height() as usize * 3);
+            for (ci, chunk) in out.chunks_mut(ROWS_PER_CHUNK * w * 3).enumerate() {
+                jobs.push((v, ci * ROWS_PER_CHUNK * w, chunk));
+            }
         }
+        parallelism.for_each_chunk_mut(&mut jobs, 1, |_, job| {
+            let (v, k0, chunk) = &mut job[0];
+            self.maps[*v].sample_rgb_from(erp, chunk, *k0);
+        });
     }
 
     /// Every view of a rendered ERP frame: RGB bilinear, z-depth, labels nearest.
     pub fn sample(&self, erp: &RenderedImage, parallelism: &Parallelism) -> Vec<RenderedImage> {
         let mut out: Vec<RenderedImage> = self
-            .intrinsics
+            .maps
             .iter()
-            .map(|k| RenderedImage::blank(k.width, k.height))
+            .map(|m| RenderedImage::blank(m.width(), m.height()))
             .collect();
         let mut rgb: Vec<Vec<u8>> = out.iter_mut().map(|o| std::mem::take(&mut o.rgb)).collect();
         self.sample_rgb(&erp.rgb, &mut rgb, parallelism);
-        for (o, c) in out.iter_mut().zip(rgb) {
+        for ((o, c), map) in out.iter_mut().zip(rgb).zip(&self.maps) {
             o.rgb = c;
-        }
-        for (map, members) in &self.groups {
-            for &(i, s) in members {
-                let o = &mut out[i];
-                map.sample_depth_labels_turned(
-                    &erp.depth,
-                    &erp.labels,
-                    s,
-                    &mut o.depth,
-                    &mut o.labels,
-                );
-            }
+            map.sample_depth(&erp.depth, &mut o.depth);
+            map.sample_nearest(&erp.labels, &mut o.labels);
         }
         out
     }
@@ -561,7 +379,12 @@ impl SamplingMapCache {
         if let Some(p) = self.plans.get(&key) {
             return p.clone();
         }
-        let plan = Arc::new(ViewPlan::new(self, erp_width, erp_height, views));
+        let plan = Arc::new(ViewPlan {
+            maps: views
+                .iter()
+                .map(|v| self.get(erp_width, erp_height, v))
+                .collect(),
+        });
         self.plans.insert(key, plan.clone());
         plan
     }
@@ -612,27 +435,21 @@ mod tests {
     }
 
     #[test]
-    fn turned_views_share_one_map_and_match_their_own_maps() {
+    fn a_plan_samples_like_each_view_s_own_map() {
         let (w, h) = (64u32, 32u32);
         let erp: Vec<u8> = (0..w * h * 3).map(|i| (i * 7919 % 251) as u8).collect();
         let views = ViewSpec::six(12, 1.4);
         let mut cache = SamplingMapCache::default();
         let plan = cache.plan(w, h, &views);
-        assert_eq!(plan.maps(), 3); // horizontal, up, down
+        assert_eq!(plan.len(), 6);
         let mut outs: Vec<Vec<u8>> = views.iter().map(|_| vec![0u8; 12 * 12 * 3]).collect();
         plan.sample_rgb(&erp, &mut outs, &Parallelism::with_threads(2));
         for (v, out) in views.iter().zip(&outs) {
-            let own = SamplingMap::new(w, h, v);
             let mut expect = vec![0u8; 12 * 12 * 3];
-            own.sample_rgb(&erp, &mut expect, &Parallelism::serial());
-            let worst = out
-                .iter()
-                .zip(&expect)
-                .map(|(a, b)| a.abs_diff(*b))
-                .max()
-                .unwrap();
-            assert!(worst <= 1, "{}: {worst}", v.name);
+            SamplingMap::new(w, h, v).sample_rgb(&erp, &mut expect, &Parallelism::serial());
+            assert_eq!(out, &expect, "{}", v.name);
         }
+        assert!(Arc::ptr_eq(&plan, &cache.plan(w, h, &views)));
     }
 
     #[test]

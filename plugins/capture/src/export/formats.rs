@@ -130,11 +130,9 @@ pub fn nerfstudio_pinhole(frames: &[FrameRecord], with_depth: bool) -> String {
             if with_depth {
                 v["depth_file_path"] = json!(format!("depth/{stem}.png"));
             }
-            if shared.is_none() {
-                if let (Some(k), Some(o)) = (f.intrinsics, v.as_object_mut()) {
-                    for (key, val) in intr(&k).as_object().into_iter().flatten() {
-                        o.insert(key.clone(), val.clone());
-                    }
+            if let (None, Some(k), Some(o)) = (shared, f.intrinsics, v.as_object_mut()) {
+                for (key, val) in intr(&k).as_object().into_iter().flatten() {
+                    o.insert(key.clone(), val.clone());
                 }
             }
             v
@@ -247,7 +245,12 @@ mod tests {
                 position: DVec3::new(1.0, 2.0, 1.2),
                 yaw: 0.5,
             }),
-            intrinsics: Some(PinholeIntrinsics::from_fov(512, 512, 1.5707963, 1.5707963)),
+            intrinsics: Some(PinholeIntrinsics::from_fov(
+                512,
+                512,
+                std::f64::consts::FRAC_PI_2,
+                std::f64::consts::FRAC_PI_2,
+            )),
         }
     }
 

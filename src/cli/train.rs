@@ -17,6 +17,10 @@ pub struct TrainArgs {
     /// Run folder (default: the config's `out`, relative to the config file).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Stop once this many learner steps are done (at the end of an imitation round) and
+    /// write the weights and record as they stand; rerun without it to go on.
+    #[arg(long, value_name = "STEPS")]
+    until_step: Option<u64>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -33,7 +37,7 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
         .init_weights
         .as_ref()
         .map(|w| config.resolve(&args.config, w));
-    train(config, &out, init.as_deref(), args.quiet)
+    train(config, &out, init.as_deref(), args.until_step, args.quiet)
 }
 
 #[cfg(feature = "train")]
@@ -41,6 +45,7 @@ fn train(
     config: panofleet_dcc_train::TrainConfig,
     out: &Path,
     init: Option<&Path>,
+    until_step: Option<u64>,
     quiet: bool,
 ) -> Result<(), CliError> {
     use panofleet_dcc_train::train::{Progress, Trainer};
@@ -74,7 +79,8 @@ fn train(
             trainer.state().step
         );
     }
-    trainer.run(&Bar(bar.clone())).map_err(fail)?;
+    let limit = until_step.unwrap_or(trainer.total_steps());
+    trainer.run_to(limit, &Bar(bar.clone())).map_err(fail)?;
     bar.finish();
     let s = trainer.state();
     println!(
@@ -99,6 +105,7 @@ fn train(
     _config: panofleet_dcc_train::TrainConfig,
     _out: &Path,
     _init: Option<&Path>,
+    _until_step: Option<u64>,
     _quiet: bool,
 ) -> Result<(), CliError> {
     Err(CliError::Usage(

@@ -314,6 +314,20 @@ impl TrainConfig {
                 "write e.g. start: (2, 10)",
             ));
         }
+        if c.start.1 <= self.fov {
+            return Err(err(
+                "curriculum.start",
+                format!(
+                    "maps of side {} are not larger than the window (fov {}); the window must be smaller than the map",
+                    c.start.1, self.fov
+                ),
+                &format!(
+                    "start the curriculum on larger maps, e.g. start: ({}, {})",
+                    c.start.0,
+                    (self.fov / 5 + 1) * 5
+                ),
+            ));
+        }
         if !(0.0..=1.0).contains(&c.pass_rate) || c.window == 0 {
             return Err(err(
                 "curriculum.pass_rate",
@@ -472,6 +486,12 @@ mod tests {
             }
         }
         assert!(n >= 6, "thesis.ron and cpu-fov{{3..11}}.ron");
+    }
+
+    #[test]
+    fn a_curriculum_on_maps_no_larger_than_the_window_is_refused() {
+        let e = TrainConfig::from_ron("(fov: 11)", Path::new("c.ron")).unwrap_err();
+        assert!(e.to_string().contains("start: (2, 15)"), "{e}");
     }
 
     #[test]

@@ -242,11 +242,19 @@ impl Trainer {
 
     /// Runs (or resumes) both stages, then writes the final weights and the record.
     pub fn run(&mut self, progress: &dyn Progress) -> Result<(), TrainError> {
-        while self.state.step < self.config.imitation.steps {
+        self.run_to(self.total_steps(), progress)
+    }
+
+    /// Runs (or resumes) until `limit` learner steps (at most the config's total), then
+    /// writes the weights and the record of where the run stands; a later call with a higher
+    /// limit goes on from the checkpoint. The imitation stage stops at the end of a round.
+    pub fn run_to(&mut self, limit: u64, progress: &dyn Progress) -> Result<(), TrainError> {
+        let limit = limit.min(self.total_steps());
+        while self.state.step < self.config.imitation.steps.min(limit) {
             self.imitation_round(progress)?;
         }
-        if self.state.step < self.total_steps() {
-            self.dqn(progress)?;
+        if self.state.step < limit {
+            self.dqn(limit, progress)?;
         }
         self.finish()
     }
@@ -408,7 +416,7 @@ impl Trainer {
     }
 
     /// The DQN stage with actor threads.
-    fn dqn(&mut self, progress: &dyn Progress) -> Result<(), TrainError> {
+    fn dqn(&mut self, limit: u64, progress: &dyn Progress) -> Result<(), TrainError> {
         let cfg = self.config.clone();
         let dqn = &cfg.dqn;
         let network: Arc<RwLock<Arc<DccNetwork>>> = Arc::new(RwLock::new(self.learner.runtime()));
@@ -458,7 +466,7 @@ impl Trainer {
             drop(tx);
             let outcome = (|| -> Result<(), TrainError> {
                 let mut solved_window: std::collections::VecDeque<bool> = Default::default();
-                while self.state.step < self.total_steps() {
+                while self.state.step < limit {
                     // Take in what the actors played.
                     let mut wait = replay.len() < dqn.learning_starts.max(cfg.learner.batch_size);
                     loop {

@@ -387,7 +387,7 @@ impl Shader {
         match surface {
             Surface::Plaster => {
                 let base = Vec3::new(0.74, 0.71, 0.66);
-                let n = fbm(uv, 1.5, 6, fp, seed ^ 0x11);
+                let n = fbm(uv, 1.5, 4, fp, seed ^ 0x11);
                 let mut c = base * (1.0 + 0.10 * n);
                 // Skirting board along the floor.
                 let skirting = 1.0 - above(sp.p.z, 0.09, fp);
@@ -432,7 +432,7 @@ impl Shader {
                 c * (1.0 - 0.7 * gap.max(seam))
             }
             Surface::Concrete => {
-                let n = fbm(uv, 2.0, 6, fp, seed ^ 0x44);
+                let n = fbm(uv, 2.0, 5, fp, seed ^ 0x44);
                 let mut c = Vec3::splat(0.42 * (1.0 + 0.22 * n));
                 // Formwork panel joints and tie holes.
                 let joint = lines(uv.x, 1.2, 0.006, fp).max(lines(uv.y, 0.6, 0.006, fp));
@@ -465,7 +465,7 @@ impl Shader {
                 let (tx, ty) = (ffloor(uv.x / TILE), ffloor(uv.y / TILE));
                 let h = hash3(tx as i32, ty as i32, seed ^ 0x77);
                 let tint = 0.85 + 0.3 * unit(h);
-                let marble = fbm(uv + Vec2::splat(unit(h) * 13.0), 3.0, 6, fp, seed ^ 0x78);
+                let marble = fbm(uv + Vec2::splat(unit(h) * 13.0), 3.0, 4, fp, seed ^ 0x78);
                 let tile = Vec3::new(0.55, 0.52, 0.46) * tint * (1.0 + 0.25 * marble);
                 let grout = lines(uv.x, TILE, 0.006, fp).max(lines(uv.y, TILE, 0.006, fp));
                 tile.lerp(Vec3::new(0.16, 0.15, 0.14), grout)

@@ -284,7 +284,7 @@ fn lacam_star_reaches_the_brute_force_optimum_when_exhausted() {
         refine_iterations: 2_000_000,
         lns: RefineConfig {
             iterations: 0,
-            group: 1,
+            ..RefineConfig::default()
         },
         ..SearchConfig::default()
     };

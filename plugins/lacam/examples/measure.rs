@@ -226,7 +226,7 @@ fn movingai(args: &[String]) {
         refine_iterations: arg(args, "--refine-iterations").unwrap_or(defaults.refine_iterations),
         lns: panofleet_lacam::RefineConfig {
             iterations: arg(args, "--lns-iterations").unwrap_or(defaults.lns.iterations),
-            group: defaults.lns.group,
+            ..defaults.lns
         },
         ..defaults
     };

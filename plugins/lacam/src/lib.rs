@@ -39,6 +39,9 @@ pub struct LacamSettings {
     pub lns_iterations: u64,
     /// Agents replanned together in one such round (default 8).
     pub lns_group: usize,
+    /// Cap on the space-time A* states the rounds expand in total (default 20 000 000; a
+    /// deterministic bound on refinement time for very large instances).
+    pub lns_expansions: u64,
     /// Optional wall-clock cap on planning, seconds. Results then depend on the machine.
     pub time_limit: Option<f64>,
     /// The corridor swap technique of LaCAM* in the PIBT generator (default true).
@@ -56,6 +59,7 @@ impl Default for LacamSettings {
             refine_iterations: d.refine_iterations,
             lns_iterations: d.lns.iterations,
             lns_group: d.lns.group,
+            lns_expansions: d.lns.expansions,
             time_limit: None,
             swap: d.swap,
             memory_limit_mb: d.memory_limit >> 20,
@@ -76,6 +80,7 @@ impl LacamSettings {
             lns: RefineConfig {
                 iterations: self.lns_iterations,
                 group: self.lns_group,
+                expansions: self.lns_expansions,
             },
             ..SearchConfig::default()
         }

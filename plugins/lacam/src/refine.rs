@@ -23,6 +23,9 @@ pub struct RefineConfig {
     pub iterations: u64,
     /// Agents replanned together.
     pub group: usize,
+    /// Cap on the space-time A* states expanded over all rounds (deterministic work budget:
+    /// it bounds the time on very large instances, where each round is costly).
+    pub expansions: u64,
 }
 
 impl Default for RefineConfig {
@@ -30,6 +33,7 @@ impl Default for RefineConfig {
         Self {
             iterations: 300,
             group: 8,
+            expansions: 20_000_000,
         }
     }
 }
@@ -45,6 +49,8 @@ pub struct RefineStats {
     pub initial_cost: u64,
     /// Sum of costs after.
     pub final_cost: u64,
+    /// Space-time A* states expanded.
+    pub expansions: u64,
 }
 
 /// Paths and their space-time reservation table.
@@ -195,14 +201,15 @@ impl<'p> Paths<'p> {
 /// Space-time A* buffers, reused across searches.
 #[derive(Default)]
 struct SpaceTimeSearch {
-    /// Search generation that last reached each state (t * cells + v).
-    seen: Vec<u32>,
-    /// Predecessor cell of each reached state.
-    parent: Vec<u32>,
+    /// Per state (t * cells + v): the search generation that last reached it and its
+    /// predecessor cell (side by side: one cache line per state visit).
+    states: Vec<(u32, u32)>,
     generation: u32,
     /// Open states `(cell, time)` by f value (the heuristic is consistent, so f never goes
     /// down); last in, first out within a bucket, which prefers deeper states.
     buckets: Vec<Vec<(u32, u32)>>,
+    /// States expanded so far.
+    expansions: u64,
 }
 
 impl SpaceTimeSearch {
@@ -212,13 +219,12 @@ impl SpaceTimeSearch {
     fn plan(&mut self, paths: &Paths<'_>, i: usize, limit: usize, bound: u64) -> Option<Vec<u32>> {
         let cells = paths.cells;
         let states = cells * limit;
-        if self.seen.len() < states {
-            self.seen.resize(states, 0);
-            self.parent.resize(states, NONE);
+        if self.states.len() < states {
+            self.states.resize(states, (0, NONE));
         }
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
-            self.seen.fill(0);
+            self.states.fill((0, NONE));
             self.generation = 1;
         }
         let generation = self.generation;
@@ -251,13 +257,14 @@ impl SpaceTimeSearch {
                 }
                 continue;
             };
+            self.expansions += 1;
             let t = t as usize;
             if v == goal && t >= settle_after {
                 let mut path = vec![NONE; t + 1];
                 let mut cell = v;
                 for k in (0..=t).rev() {
                     path[k] = cell;
-                    cell = self.parent[k * cells + cell as usize];
+                    cell = self.states[k * cells + cell as usize].1;
                 }
                 return Some(path);
             }
@@ -266,7 +273,7 @@ impl SpaceTimeSearch {
             }
             for &u in graph.neighbours(v).iter().chain(std::iter::once(&v)) {
                 let state = (t + 1) * cells + u as usize;
-                if self.seen[state] == generation {
+                if self.states[state].0 == generation {
                     continue;
                 }
                 if paths.occupant(t + 1, u) != NONE {
@@ -282,8 +289,7 @@ impl SpaceTimeSearch {
                 if fu > top {
                     continue;
                 }
-                self.seen[state] = generation;
-                self.parent[state] = v;
+                self.states[state] = (generation, v);
                 self.buckets[fu].push((u, t as u32 + 1));
             }
         }
@@ -312,7 +318,9 @@ pub fn refine(
     let mut old: Vec<Vec<u32>> = Vec::with_capacity(group_size);
     if n >= 2 {
         for _ in 0..config.iterations {
-            if deadline.is_some_and(|d| Instant::now() >= d) {
+            if deadline.is_some_and(|d| Instant::now() >= d)
+                || search.expansions >= config.expansions
+            {
                 break;
             }
             stats.iterations += 1;
@@ -371,6 +379,7 @@ pub fn refine(
         }
     }
     stats.final_cost = (0..n).map(|i| paths.cost(i)).sum();
+    stats.expansions = search.expansions;
     let makespan = paths.paths.iter().map(Vec::len).max().unwrap_or(1);
     let mut cells = Vec::with_capacity(makespan * n);
     for t in 0..makespan {
@@ -490,6 +499,7 @@ mod tests {
         let config = RefineConfig {
             iterations: 200,
             group: 4,
+            ..RefineConfig::default()
         };
         let (plan, stats) = refine(&problem, &first, &config, &mut stream(0, "test", 0), None);
         assert_eq!(stats.initial_cost, first.sum_of_costs(&goal_index));

@@ -242,7 +242,10 @@ impl CaptureWriter {
         parallelism: &Parallelism,
     ) -> Result<(), ExportError> {
         let placements = self.placements(frame);
-        let has_images = placements.iter().all(|p| p.3.is_some()) && !placements.is_empty();
+        if placements.is_empty() {
+            return Ok(()); // nothing of this frame is written with these options
+        }
+        let has_images = placements.iter().all(|p| p.3.is_some());
         if has_images {
             let mut jobs: Vec<(PathBuf, Job)> = Vec::new();
             for (rel, _, r, img) in &placements {

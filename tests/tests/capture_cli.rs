@@ -220,6 +220,12 @@ fn capture_without_cameras_or_with_bad_cameras_is_a_clear_error() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("--jpeg-quality"), "{e}");
+    let file = dir.join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let e = capture(&small_scene(&dir), &file, &[])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("is a file"), "{e}");
     assert!(
         !out.join("capture.json").exists(),
         "nothing written on bad input"

@@ -39,6 +39,12 @@ pub enum CaptureError {
         /// The folder.
         path: PathBuf,
     },
+    /// The output path is a file.
+    #[error("{}: the output path is a file, not a folder; pass a folder to --out (it is created when missing)", path.display())]
+    OutNotFolder {
+        /// The path.
+        path: PathBuf,
+    },
     /// A resume does not match what is on disk.
     #[error("{}: cannot resume: {reason}; use a new output folder", path.display())]
     Resume {
@@ -134,6 +140,9 @@ pub fn run_capture(
         return Err(CaptureError::NoCameras { scene: scene_name });
     }
     let out = &options.out;
+    if out.exists() && !out.is_dir() {
+        return Err(CaptureError::OutNotFolder { path: out.clone() });
+    }
     let manifest_path = out.join(MANIFEST);
     let non_empty = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_some());
     let mut resumed_complete: BTreeMap<String, u32> = BTreeMap::new();

@@ -196,16 +196,16 @@ fn pibt_until_solved(
     tables: &[std::sync::Arc<DistanceTable>],
     swap: bool,
     max_steps: usize,
-) -> (Option<Vec<Vec<Cell>>>, Duration) {
+) -> (Option<Vec<Vec<Cell>>>, Duration, usize) {
     let n = agents.starts.len();
     let mut stepper = PibtStepper::new(n, 0, swap);
     let mut positions = agents.starts.clone();
     let mut paths: Vec<Vec<Cell>> = positions.iter().map(|c| vec![*c]).collect();
     let mut actions = vec![Action::Stay; n];
     let clock = Instant::now();
-    for _ in 0..max_steps {
+    for tick in 0..max_steps {
         if positions == agents.goals {
-            return (Some(paths), clock.elapsed());
+            return (Some(paths), clock.elapsed(), tick);
         }
         stepper.step(map, 1, &positions, &agents.goals, tables, &mut actions);
         for i in 0..n {
@@ -214,7 +214,7 @@ fn pibt_until_solved(
         }
     }
     let solved = positions == agents.goals;
-    (solved.then_some(paths), clock.elapsed())
+    (solved.then_some(paths), clock.elapsed(), max_steps)
 }
 
 fn movingai(args: &[String]) {
@@ -231,13 +231,13 @@ fn movingai(args: &[String]) {
         ..defaults
     };
     println!(
-        "MovingAI maps, scenarios {scenarios:?} (first N lines of each); LaCAM iterations {}, LaCAM* iterations {}, LNS rounds {}; PIBT ticks until solved (at most 5000); medians of times, means of SoC/LB over solved\n",
+        "MovingAI maps, scenarios {scenarios:?} (first N lines of each); LaCAM iterations {}, LaCAM* iterations {}, LNS rounds {}; PIBT ticks until solved (at most 5000 ticks); medians of times (µs/tick over all ticks run, solved or not), means of SoC/LB over solved\n",
         config.iterations, config.refine_iterations, config.lns.iterations
     );
     println!(
-        "| map | agents | LaCAM solved | first solution ms | first SoC/LB | refined total ms | refined SoC/LB | PIBT solved | PIBT ms | PIBT µs/tick | PIBT SoC/LB | PIBT+swap solved | PIBT+swap ms | PIBT+swap SoC/LB |"
+        "| map | agents | LaCAM solved | first solution ms | first SoC/LB | refined total ms | refined SoC/LB | PIBT solved | PIBT ms (solved) | PIBT µs/tick | PIBT SoC/LB | PIBT+swap solved | PIBT+swap ms (solved) | PIBT+swap µs/tick | PIBT+swap SoC/LB |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (name, counts) in [
         ("random-32-32-20", &[100usize, 200, 400][..]),
         ("warehouse-10-20-10-2-1", &[100, 500, 1000][..]),
@@ -305,7 +305,11 @@ fn movingai(args: &[String]) {
                     total_ms.push(outcome.time.as_secs_f64() * 1e3);
                 }
                 for (s, swap) in [false, true].into_iter().enumerate() {
-                    let (paths, time) = pibt_until_solved(&map, &agents, &tables, swap, 5000);
+                    let (paths, time, ticks) =
+                        pibt_until_solved(&map, &agents, &tables, swap, 5000);
+                    pibt[s]
+                        .3
+                        .push(time.as_secs_f64() * 1e6 / ticks.max(1) as f64);
                     if let Some(paths) = paths {
                         let report = validate_paths(
                             &map,
@@ -327,7 +331,7 @@ fn movingai(args: &[String]) {
             let total = scenarios.len();
             let [p0, p1] = &mut pibt;
             println!(
-                "| {name} | {n} | {lacam_solved}/{total} | {:.1} | {:.3} | {:.1} | {:.3} | {}/{total} | {:.1} | {:.0} | {:.3} | {}/{total} | {:.1} | {:.3} |",
+                "| {name} | {n} | {lacam_solved}/{total} | {:.1} | {:.3} | {:.1} | {:.3} | {}/{total} | {:.1} | {:.0} | {:.3} | {}/{total} | {:.1} | {:.0} | {:.3} |",
                 median(&mut first_ms),
                 mean(&first_ratio),
                 median(&mut total_ms),
@@ -338,6 +342,7 @@ fn movingai(args: &[String]) {
                 mean(&p0.2),
                 p1.0,
                 median(&mut p1.1),
+                median(&mut p1.3),
                 mean(&p1.2),
             );
         }

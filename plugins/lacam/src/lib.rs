@@ -3,7 +3,7 @@
 //! per tick through the engine's step rules. `policy: Lacam()` in scenes, with settings such
 //! as `Lacam(refine: false)` or `Lacam(iterations: 50000, lns_iterations: 1000)`. With
 //! `refine` (the default) the first solution is improved by LaCAM* and then by a large
-//! neighbourhood search ([`refine`]); both keep the best solution.
+//! neighbourhood search ([`refine()`]); both keep the best solution.
 //!
 //! Budgets count search iterations, so results are the same on every machine; the optional
 //! `time_limit` (seconds) is a wall-clock cap and makes them machine-dependent. Without a

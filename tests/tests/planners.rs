@@ -23,7 +23,10 @@ fn map(rows: &[&str]) -> GridMap {
     parse_ascii_rows(&padded, &Origin::Code, 1, 1).expect("valid map")
 }
 
-fn instance(rows: &[&str], agents: &[((i32, i32), (i32, i32))]) -> Instance {
+/// An agent's start and goal as ((row, col), (row, col)).
+type StartGoal = ((i32, i32), (i32, i32));
+
+fn instance(rows: &[&str], agents: &[StartGoal]) -> Instance {
     Instance {
         map: map(rows),
         agents: AgentPlacement {

@@ -189,6 +189,9 @@ fn dcc(args: &[String]) {
     }
 }
 
+/// PIBT's results on one row: solved count, solve times (ms), SoC/LB ratios, µs per tick.
+type PibtRow = (usize, Vec<f64>, Vec<f64>, Vec<f64>);
+
 /// Per-tick PIBT as a one-shot solver: ticks until every agent is on its goal.
 fn pibt_until_solved(
     map: &GridMap,
@@ -250,7 +253,7 @@ fn movingai(args: &[String]) {
             let mut total_ms = Vec::new();
             let mut best_ratio = Vec::new();
             let mut lacam_solved = 0;
-            let mut pibt: [(usize, Vec<f64>, Vec<f64>, Vec<f64>); 2] = Default::default();
+            let mut pibt: [PibtRow; 2] = Default::default();
             for &k in &scenarios {
                 let scen = read_scen(&root.join(name).join(format!("{name}-random-{k}.scen")))
                     .expect("scen");

@@ -296,7 +296,7 @@ impl TrainConfig {
             message,
             fix: fix.into(),
         };
-        if self.fov < 3 || self.fov % 2 == 0 || self.fov > 11 {
+        if self.fov < 3 || self.fov.is_multiple_of(2) || self.fov > 11 {
             return Err(err(
                 "fov",
                 format!("{} is not an odd window side between 3 and 11", self.fov),

@@ -46,6 +46,9 @@ pub fn min_jerk(tau: f64) -> (f64, f64, f64) {
 
 /// Wraps an angle to (−π, π].
 pub fn wrap_angle(a: f64) -> f64 {
+    if a > -std::f64::consts::PI && a <= std::f64::consts::PI {
+        return a;
+    }
     let tau = std::f64::consts::TAU;
     let mut x = a % tau;
     if x <= -std::f64::consts::PI {

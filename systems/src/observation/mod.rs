@@ -4,6 +4,9 @@
 //! the agent's goal; the DCC/DHC observation), and each agent's neighbour list (the agents
 //! inside its window), without per-agent allocation.
 
+use std::collections::HashMap;
+use std::sync::Arc;
+
 use bevy_ecs::prelude::*;
 use panofleet_engine::prelude::*;
 
@@ -23,6 +26,8 @@ pub struct Observations {
     pub offsets: Vec<u32>,
     /// Per-agent neighbour slots filled in parallel, then compacted into `neighbours`.
     slots: Vec<u32>,
+    /// The map's byte planes, padded by the window radius.
+    planes: PaddedPlanes,
 }
 
 impl Observations {
@@ -80,6 +85,7 @@ pub fn build_observations(
         config.fov,
         config.boundary,
         &grid.map,
+        grid.version,
         &index,
         &distances.tables,
         &parallelism,
@@ -87,13 +93,92 @@ pub fn build_observations(
     );
 }
 
+/// Byte planes of the map padded by the window radius, so every window is a plain block
+/// copy: blocked cells (the boundary's value outside), occupied cells (rewritten each tick),
+/// and each goal's closer-move bits (0 outside), cached per goal until the grid changes.
+#[derive(Clone, Debug, Default)]
+struct PaddedPlanes {
+    /// (grid version, radius, boundary, map width, map height) the planes were built for.
+    key: Option<(u64, usize, Boundary, u32, u32)>,
+    pad: usize,
+    width: usize,
+    blocked: Vec<u8>,
+    occupied: Vec<u8>,
+    /// Padded indexes set in `occupied` by the last tick.
+    marked: Vec<usize>,
+    closer: HashMap<Cell, Arc<Vec<u8>>>,
+    /// Each agent's plane and the table it was made from (reused while the table is).
+    agent_closer: Vec<(Arc<DistanceTable>, Arc<Vec<u8>>)>,
+}
+
+impl PaddedPlanes {
+    fn padded_index(&self, c: Cell) -> usize {
+        (c.row as usize + self.pad) * self.width + c.col as usize + self.pad
+    }
+
+    fn prepare(
+        &mut self,
+        map: &GridMap,
+        version: u64,
+        radius: usize,
+        boundary: Boundary,
+        positions: &[Cell],
+    ) {
+        let key = (version, radius, boundary, map.width(), map.height());
+        if self.key != Some(key) {
+            self.key = Some(key);
+            self.pad = radius;
+            self.width = map.width() as usize + 2 * radius;
+            let rows = map.height() as usize + 2 * radius;
+            let outside = (boundary == Boundary::Obstacle) as u8;
+            self.blocked = vec![outside; self.width * rows];
+            for (i, b) in map.blocked().iter().enumerate() {
+                let c = map.cell(i);
+                let k = self.padded_index(c);
+                self.blocked[k] = *b as u8;
+            }
+            self.occupied = vec![0; self.width * rows];
+            self.marked.clear();
+            self.closer.clear();
+            self.agent_closer.clear();
+        }
+        for k in self.marked.drain(..) {
+            self.occupied[k] = 0;
+        }
+        for p in positions {
+            let k = (p.row as usize + self.pad) * self.width + p.col as usize + self.pad;
+            self.occupied[k] = 1;
+            self.marked.push(k);
+        }
+    }
+
+    fn closer_for(&mut self, map: &GridMap, table: &DistanceTable) -> Arc<Vec<u8>> {
+        let (pad, width) = (self.pad, self.width);
+        self.closer
+            .entry(table.goal())
+            .or_insert_with(|| {
+                let rows = map.height() as usize + 2 * pad;
+                let mut plane = vec![0u8; width * rows];
+                let w = map.width() as usize;
+                for (r, src) in table.closer_moves().chunks(w).enumerate() {
+                    let start = (r + pad) * width + pad;
+                    plane[start..start + w].copy_from_slice(src);
+                }
+                Arc::new(plane)
+            })
+            .clone()
+    }
+}
+
 /// The observation buffer for explicit inputs (also used by tests and training data tools).
+#[allow(clippy::too_many_arguments)]
 pub fn fill_observations(
     fov: u32,
     boundary: Boundary,
     map: &GridMap,
+    grid_version: u64,
     index: &AgentIndex,
-    tables: &[std::sync::Arc<DistanceTable>],
+    tables: &[Arc<DistanceTable>],
     parallelism: &Parallelism,
     obs: &mut Observations,
 ) {
@@ -103,11 +188,30 @@ pub fn fill_observations(
     let slots = l * l - 1;
     obs.fov = fov;
     obs.data.resize(n * per_agent, 0.0);
+    obs.planes
+        .prepare(map, grid_version, l / 2, boundary, &index.positions);
+    obs.planes.agent_closer.truncate(n);
+    for (i, t) in tables.iter().enumerate() {
+        let fresh = obs
+            .planes
+            .agent_closer
+            .get(i)
+            .is_none_or(|(have, _)| !Arc::ptr_eq(have, t));
+        if fresh {
+            let plane = obs.planes.closer_for(map, t);
+            if i < obs.planes.agent_closer.len() {
+                obs.planes.agent_closer[i] = (t.clone(), plane);
+            } else {
+                obs.planes.agent_closer.push((t.clone(), plane));
+            }
+        }
+    }
     // Per-agent neighbour slots: the count, then up to l² − 1 ids, written in parallel.
     let mut scratch = std::mem::take(&mut obs.slots);
     if scratch.len() < n * (slots + 1) {
         scratch.resize(n * (slots + 1), 0);
     }
+    let planes = &obs.planes;
     // Chunks of agents are independent, so any thread count gives the same buffers.
     const CHUNK_AGENTS: usize = 16;
     parallelism.for_each_chunk_pair_mut(
@@ -116,18 +220,26 @@ pub fn fill_observations(
         &mut scratch,
         CHUNK_AGENTS * (slots + 1),
         |chunk, out, neighbours| {
-            for (k, (agent_out, slot)) in out.chunks_mut(per_agent).zip(neighbours.chunks_mut(slots + 1)).enumerate() {
+            for (k, (agent_out, slot)) in out
+                .chunks_mut(per_agent)
+                .zip(neighbours.chunks_mut(slots + 1))
+                .enumerate()
+            {
                 let i = chunk * CHUNK_AGENTS + k;
-                let written = match l {
-                    3 => write_interior::<3>(i, map, index, &tables[i], agent_out, slot),
-                    5 => write_interior::<5>(i, map, index, &tables[i], agent_out, slot),
-                    7 => write_interior::<7>(i, map, index, &tables[i], agent_out, slot),
-                    9 => write_interior::<9>(i, map, index, &tables[i], agent_out, slot),
-                    11 => write_interior::<11>(i, map, index, &tables[i], agent_out, slot),
-                    _ => false,
+                let window = Window {
+                    planes,
+                    closer: &planes.agent_closer[i].1,
+                    corner: planes.padded_index(index.positions[i])
+                        - planes.pad * planes.width
+                        - planes.pad,
                 };
-                if !written {
-                    write_agent(i, l, boundary, map, index, &tables[i], agent_out, slot);
+                match l {
+                    3 => window.write::<3, 9>(i, index, agent_out, slot),
+                    5 => window.write::<5, 25>(i, index, agent_out, slot),
+                    7 => window.write::<7, 49>(i, index, agent_out, slot),
+                    9 => window.write::<9, 81>(i, index, agent_out, slot),
+                    11 => window.write::<11, 121>(i, index, agent_out, slot),
+                    _ => window.write_any(l, i, index, agent_out, slot),
                 }
             }
         },
@@ -146,193 +258,148 @@ pub fn fill_observations(
     obs.slots = scratch;
 }
 
-/// 1.0 for bit 1 and 0.0 for bit 0, by building the float's bits (no int → float conversion,
-/// which is slow and blocks vectorisation).
-#[inline(always)]
-fn one_if(bit: u32) -> f32 {
-    f32::from_bits(bit.wrapping_neg() & 0x3F80_0000)
+/// One agent's window in the padded planes.
+struct Window<'a> {
+    planes: &'a PaddedPlanes,
+    closer: &'a [u8],
+    /// Padded index of the window's top-left cell.
+    corner: usize,
 }
 
-/// The fast path for a window that lies wholly inside the map, with the side `L` known at
-/// compile time so that every row loop is unrolled; returns false (writing nothing) when the
-/// window crosses the map's edge.
-#[inline]
-fn write_interior<const L: usize>(
-    i: usize,
-    map: &GridMap,
-    index: &AgentIndex,
-    table: &DistanceTable,
-    out: &mut [f32],
-    neighbours: &mut [u32],
-) -> bool {
-    let r = (L / 2) as i32;
-    let p = index.positions[i];
-    let (w, h) = (map.width() as i32, map.height() as i32);
-    if p.row - r < 0 || p.col - r < 0 || p.row + r >= h || p.col + r >= w {
-        return false;
-    }
-    let ll = L * L;
-    let (ch_agents, rest) = out.split_at_mut(ll);
-    let (ch_obst, rest) = rest.split_at_mut(ll);
-    let (ch_up, rest) = rest.split_at_mut(ll);
-    let (ch_down, rest) = rest.split_at_mut(ll);
-    let (ch_left, rest) = rest.split_at_mut(ll);
-    let ch_right = &mut rest[..ll];
-    let (blocked, closer, cell_agent) = (map.blocked(), table.closer_moves(), &index.cell_agent);
-    let mut found = 0usize;
-    for wr in 0..L {
-        let start = ((p.row - r + wr as i32) * w + p.col - r) as usize;
-        let k = wr * L;
-        let ca: &[u32; L] = cell_agent[start..start + L].try_into().expect("L cells");
-        let bl: &[bool; L] = blocked[start..start + L].try_into().expect("L cells");
-        let cl: &[u8; L] = closer[start..start + L].try_into().expect("L cells");
-        let oa: &mut [f32; L] = (&mut ch_agents[k..k + L]).try_into().expect("L cells");
-        let ob: &mut [f32; L] = (&mut ch_obst[k..k + L]).try_into().expect("L cells");
-        let ou: &mut [f32; L] = (&mut ch_up[k..k + L]).try_into().expect("L cells");
-        let od: &mut [f32; L] = (&mut ch_down[k..k + L]).try_into().expect("L cells");
-        let ol: &mut [f32; L] = (&mut ch_left[k..k + L]).try_into().expect("L cells");
-        let or: &mut [f32; L] = (&mut ch_right[k..k + L]).try_into().expect("L cells");
-        for c in 0..L {
-            oa[c] = one_if((ca[c] != AgentIndex::NONE) as u32);
-            ob[c] = one_if(bl[c] as u32);
-            let m = cl[c] as u32;
-            ou[c] = one_if(m & 1);
-            od[c] = one_if((m >> 1) & 1);
-            ol[c] = one_if((m >> 2) & 1);
-            or[c] = one_if((m >> 3) & 1);
+impl Window<'_> {
+    /// Side `L` and area `LL = L²` known at compile time: row copies and the widening loops
+    /// have fixed lengths (no calls, and the loops vectorise).
+    #[inline]
+    fn write<const L: usize, const LL: usize>(
+        &self,
+        i: usize,
+        index: &AgentIndex,
+        out: &mut [f32],
+        neighbours: &mut [u32],
+    ) {
+        let mut occupied = [0u8; LL];
+        let mut blocked = [0u8; LL];
+        let mut closer = [0u8; LL];
+        let w = self.planes.width;
+        for wr in 0..L {
+            let src = self.corner + wr * w;
+            let dst = wr * L;
+            occupied[dst..dst + L].copy_from_slice(&self.planes.occupied[src..src + L]);
+            blocked[dst..dst + L].copy_from_slice(&self.planes.blocked[src..src + L]);
+            closer[dst..dst + L].copy_from_slice(&self.closer[src..src + L]);
         }
-        for a in ca {
-            if *a != AgentIndex::NONE && *a as usize != i {
-                found += 1;
-                neighbours[found] = *a;
-            }
-        }
+        occupied[LL / 2] = 0;
+        let (ch_agents, rest) = out.split_at_mut(LL);
+        let (ch_obst, rest) = rest.split_at_mut(LL);
+        let (ch_up, rest) = rest.split_at_mut(LL);
+        let (ch_down, rest) = rest.split_at_mut(LL);
+        let (ch_left, rest) = rest.split_at_mut(LL);
+        let ch_right = &mut rest[..LL];
+        widen_fixed::<LL>(ch_agents, &occupied, 0);
+        widen_fixed::<LL>(ch_obst, &blocked, 0);
+        widen_fixed::<LL>(ch_up, &closer, 0);
+        widen_fixed::<LL>(ch_down, &closer, 1);
+        widen_fixed::<LL>(ch_left, &closer, 2);
+        widen_fixed::<LL>(ch_right, &closer, 3);
+        self.list_neighbours(L, i, index, &occupied, neighbours);
     }
-    ch_agents[(L / 2) * L + L / 2] = 0.0;
-    neighbours[0] = found as u32;
-    true
-}
 
-thread_local! {
-    /// Per-thread gather planes (agents, blocked, closer moves), reused across agents and ticks.
-    static WINDOW_SCRATCH: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
-}
-
-/// Writes agent `i`'s six channels and its neighbour slot (count, then ids in scan order).
-/// The window is first gathered row by row into small byte planes (rows clipped to the map
-/// once, outside cells set to the boundary's values), then widened to f32 channel by channel
-/// in long loops that vectorise.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn write_agent(
-    i: usize,
-    l: usize,
-    boundary: Boundary,
-    map: &GridMap,
-    index: &AgentIndex,
-    table: &DistanceTable,
-    out: &mut [f32],
-    neighbours: &mut [u32],
-) {
-    let ll = l * l;
-    WINDOW_SCRATCH.with_borrow_mut(|scratch| {
-        if scratch.len() < 3 * ll {
+    /// Any odd side, with per-thread scratch planes.
+    fn write_any(
+        &self,
+        l: usize,
+        i: usize,
+        index: &AgentIndex,
+        out: &mut [f32],
+        neighbours: &mut [u32],
+    ) {
+        thread_local! {
+            static SCRATCH: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+        }
+        let ll = l * l;
+        SCRATCH.with_borrow_mut(|scratch| {
             scratch.resize(3 * ll, 0);
-        }
-        let (agents, rest) = scratch.split_at_mut(ll);
-        let (blocked, rest) = rest.split_at_mut(ll);
-        let closer = &mut rest[..ll];
-        gather_window(i, l, boundary, map, index, table, agents, blocked, closer, neighbours);
-        widen_channels(ll, agents, blocked, closer, out);
-    });
-}
+            let (occupied, rest) = scratch.split_at_mut(ll);
+            let (blocked, closer) = rest.split_at_mut(ll);
+            let w = self.planes.width;
+            for wr in 0..l {
+                let src = self.corner + wr * w;
+                let dst = wr * l;
+                occupied[dst..dst + l].copy_from_slice(&self.planes.occupied[src..src + l]);
+                blocked[dst..dst + l].copy_from_slice(&self.planes.blocked[src..src + l]);
+                closer[dst..dst + l].copy_from_slice(&self.closer[src..src + l]);
+            }
+            occupied[ll / 2] = 0;
+            let (ch_agents, rest) = out.split_at_mut(ll);
+            let (ch_obst, rest) = rest.split_at_mut(ll);
+            let (ch_up, rest) = rest.split_at_mut(ll);
+            let (ch_down, rest) = rest.split_at_mut(ll);
+            let (ch_left, ch_right) = rest.split_at_mut(ll);
+            widen(ch_agents, occupied, 0);
+            widen(ch_obst, blocked, 0);
+            widen(ch_up, closer, 0);
+            widen(ch_down, closer, 1);
+            widen(ch_left, closer, 2);
+            widen(ch_right, closer, 3);
+            self.list_neighbours(l, i, index, occupied, neighbours);
+        });
+    }
 
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn gather_window(
-    i: usize,
-    l: usize,
-    boundary: Boundary,
-    map: &GridMap,
-    index: &AgentIndex,
-    table: &DistanceTable,
-    agents: &mut [u8],
-    blocked: &mut [u8],
-    closer: &mut [u8],
-    neighbours: &mut [u32],
-) {
-    let r = (l / 2) as i32;
-    let p = index.positions[i];
-    let w = map.width() as i32;
-    let h = map.height() as i32;
-    let map_blocked = map.blocked();
-    let map_closer = table.closer_moves();
-    let cell_agent = &index.cell_agent;
-    let outside = (boundary == Boundary::Obstacle) as u8;
-    let col0 = p.col - r;
-    // Window columns inside the map: [lo, hi).
-    let lo = (-col0).clamp(0, l as i32) as usize;
-    let hi = ((w - col0).clamp(0, l as i32) as usize).max(lo);
-    let mut found = 0usize;
-    for wr in 0..l {
-        let row = p.row - r + wr as i32;
-        let k0 = wr * l;
-        let (in_lo, in_hi) = if row >= 0 && row < h { (lo, hi) } else { (l, l) };
-        for k in (k0..k0 + in_lo).chain(k0 + in_hi..k0 + l) {
-            agents[k] = 0;
-            blocked[k] = outside;
-            closer[k] = 0;
+    /// Lists the agents in the window (ids in scan order; the agent itself is not marked).
+    #[inline(always)]
+    fn list_neighbours(
+        &self,
+        l: usize,
+        i: usize,
+        index: &AgentIndex,
+        occupied: &[u8],
+        neighbours: &mut [u32],
+    ) {
+        // Neighbours: look up ids only for occupied cells, eight cells (one u64) at a time.
+        let mut found = 0usize;
+        let r = l / 2;
+        let p = index.positions[i];
+        let map_width = self.planes.width - 2 * self.planes.pad;
+        let words = occupied.chunks_exact(8);
+        let tail = words.remainder();
+        let mut last = [0u8; 8];
+        for (k, b) in tail.iter().enumerate() {
+            last[k] = *b;
         }
-        if in_lo >= in_hi {
-            continue;
-        }
-        let start = (row * w + col0 + in_lo as i32) as usize;
-        let len = in_hi - in_lo;
-        let (ka, kb) = (k0 + in_lo, k0 + in_hi);
-        // One loop over the three planes (separate short copies would become memcpy calls).
-        for ((((oa, ob), oc), a), (b, c)) in agents[ka..kb]
-            .iter_mut()
-            .zip(blocked[ka..kb].iter_mut())
-            .zip(closer[ka..kb].iter_mut())
-            .zip(&cell_agent[start..start + len])
-            .zip(map_blocked[start..start + len].iter().zip(&map_closer[start..start + len]))
+        let tail_word = u64::from_le_bytes(last);
+        for (c8, mut bits) in words
+            .map(|w| u64::from_le_bytes(w.try_into().expect("8 bytes")))
+            .chain(std::iter::once(tail_word))
+            .enumerate()
         {
-            let other = *a != AgentIndex::NONE && *a as usize != i;
-            *oa = other as u8;
-            *ob = *b as u8;
-            *oc = *c;
-            if other {
+            while bits != 0 {
+                let cell = c8 * 8 + (bits.trailing_zeros() / 8) as usize;
+                bits &= !(0xFFu64 << ((bits.trailing_zeros() / 8) * 8));
+                let (wr, wc) = (cell / l, cell % l);
+                let row = p.row as usize + wr - r;
+                let col = p.col as usize + wc - r;
                 found += 1;
-                neighbours[found] = *a;
+                neighbours[found] = index.cell_agent[row * map_width + col];
             }
         }
+        neighbours[0] = found as u32;
     }
-    neighbours[0] = found as u32;
 }
 
-#[inline]
-fn widen_channels(ll: usize, agents: &[u8], blocked: &[u8], closer: &[u8], out: &mut [f32]) {
-    let (ch_agents, rest) = out.split_at_mut(ll);
-    let (ch_obst, rest) = rest.split_at_mut(ll);
-    let (ch_up, rest) = rest.split_at_mut(ll);
-    let (ch_down, rest) = rest.split_at_mut(ll);
-    let (ch_left, ch_right) = rest.split_at_mut(ll);
-    for (o, v) in ch_agents.iter_mut().zip(agents) {
-        *o = *v as f32;
+/// [`widen`] with the length known at compile time (unrolled and vectorised).
+#[inline(always)]
+fn widen_fixed<const LL: usize>(out: &mut [f32], bits: &[u8; LL], shift: u32) {
+    let out: &mut [f32; LL] = out.try_into().expect("a channel has LL cells");
+    for k in 0..LL {
+        out[k] = f32::from_bits((((bits[k] as u32) >> shift) & 1).wrapping_neg() & 0x3F80_0000);
     }
-    for (o, v) in ch_obst.iter_mut().zip(blocked) {
-        *o = *v as f32;
-    }
-    for (o, v) in ch_up.iter_mut().zip(closer) {
-        *o = (*v & 1) as f32;
-    }
-    for (o, v) in ch_down.iter_mut().zip(closer) {
-        *o = ((*v >> 1) & 1) as f32;
-    }
-    for (o, v) in ch_left.iter_mut().zip(closer) {
-        *o = ((*v >> 2) & 1) as f32;
-    }
-    for (o, v) in ch_right.iter_mut().zip(closer) {
-        *o = ((*v >> 3) & 1) as f32;
+}
+
+/// `out[k] = bit `shift` of `bits[k]`, as 0.0 or 1.0 (built from the float's bits, no
+/// int → float conversion, so the loop vectorises).
+#[inline(always)]
+fn widen(out: &mut [f32], bits: &[u8], shift: u32) {
+    for (o, b) in out.iter_mut().zip(bits) {
+        *o = f32::from_bits((((*b as u32) >> shift) & 1).wrapping_neg() & 0x3F80_0000);
     }
 }

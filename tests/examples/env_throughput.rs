@@ -2,7 +2,9 @@
 //! l = 9, random actions, physics off) on one core, the workload of POGEMA's and the
 //! reference DCC environment's published speed figures.
 //!
-//! `cargo run --release --example env_throughput [case]` (case: a row number to run alone)
+//! `cargo run --release -p panofleet-tests --example env_throughput [case]` (case: a row
+//! number to run alone). `tests/examples/pogema_env_throughput.py` measures POGEMA on the
+//! same workloads, for side-by-side ratios.
 
 use std::time::Instant;
 
@@ -17,7 +19,8 @@ fn scene(size: u32, density: f64, agents: usize, physics: bool) -> Scene {
 }
 
 fn measure(size: u32, density: f64, agents: usize, physics: bool, ticks: u32) -> f64 {
-    let mut sim = panofleet::testkit::build(scene(size, density, agents, physics), 1).expect("builds");
+    let mut sim =
+        panofleet::testkit::build(scene(size, density, agents, physics), 1).expect("builds");
     sim.run(20); // warm caches and buffers
     let t0 = Instant::now();
     let ran = sim.run(ticks);
@@ -26,7 +29,9 @@ fn measure(size: u32, density: f64, agents: usize, physics: bool, ticks: u32) ->
 }
 
 fn main() {
-    println!("| agents | map | physics | agent-steps/s | µs per agent-step | × POGEMA (11 µs) | × reference env (26–94 µs) |");
+    println!(
+        "| agents | map | physics | agent-steps/s | µs per agent-step | × POGEMA (11 µs) | × reference env (26–94 µs) |"
+    );
     println!("|---|---|---|---|---|---|---|");
     let only: Option<usize> = std::env::args().nth(1).and_then(|a| a.parse().ok());
     for (case, (agents, size, density, physics, ticks)) in [

@@ -122,7 +122,13 @@ pub enum Material {
 }
 
 /// A static obstacle: shape, height above the floor (metres) and material.
+///
+/// Immutable: to move or change an obstacle, insert a new `Obstacle` (or despawn it). Hooks
+/// then advance [`ObstacleEpoch`](crate::resources::ObstacleEpoch), which is how the grid,
+/// the physics world and the renderer know to rebuild — without scanning every obstacle
+/// every tick.
 #[derive(Component, Clone, Debug, PartialEq)]
+#[component(immutable, on_insert = obstacles_changed, on_remove = obstacles_changed)]
 pub struct Obstacle {
     /// Footprint.
     pub shape: ObstacleShape,
@@ -130,6 +136,12 @@ pub struct Obstacle {
     pub height: f32,
     /// Surface material.
     pub material: Material,
+}
+
+fn obstacles_changed(mut world: bevy_ecs::world::DeferredWorld, _: bevy_ecs::lifecycle::HookContext) {
+    if let Some(mut epoch) = world.get_resource_mut::<crate::resources::ObstacleEpoch>() {
+        epoch.0 += 1;
+    }
 }
 
 /// Attaches a sensor entity (camera, IMU) to the agent that carries it.

@@ -18,6 +18,12 @@ pub struct OccupancyGrid {
     pub version: u64,
 }
 
+/// Advances whenever an obstacle entity is inserted, replaced or removed (component hooks on
+/// [`Obstacle`](crate::components::Obstacle)). Systems that derive data from the obstacles
+/// rebuild when it differs from the value they last saw.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ObstacleEpoch(pub u64);
+
 /// Entities and positions of all agents, by [`AgentId`](crate::components::AgentId), rebuilt
 /// every tick in `Sync` from the components (the source of truth).
 #[derive(Resource, Clone, Debug, Default)]
@@ -300,7 +306,11 @@ impl Parallelism {
                     .enumerate()
                     .for_each(|(i, (x, y))| f(i, x, y))
             }),
-            _ => a.chunks_mut(a_len).zip(b.chunks_mut(b_len)).enumerate().for_each(|(i, (x, y))| f(i, x, y)),
+            _ => a
+                .chunks_mut(a_len)
+                .zip(b.chunks_mut(b_len))
+                .enumerate()
+                .for_each(|(i, (x, y))| f(i, x, y)),
         }
     }
 

@@ -245,7 +245,11 @@ impl SimBuilder {
     fn sync_indexes(world: &mut World) {
         let mut sync_schedule = Schedule::default();
         sync_schedule.add_systems(
-            (sync::rebuild_occupancy_grid, sync::rebuild_agent_index, sync::update_goal_distances)
+            (
+                sync::rebuild_occupancy_grid,
+                sync::rebuild_agent_index,
+                sync::update_goal_distances,
+            )
                 .chain(),
         );
         sync_schedule.run(world);
@@ -309,6 +313,7 @@ impl SimBuilder {
             obstacles.iter(),
         );
         let w = &mut self.world;
+        w.insert_resource(ObstacleEpoch::default());
         w.insert_resource(OccupancyGrid {
             map: grid,
             version: 1,

@@ -11,7 +11,7 @@ use glam::Vec2;
 use crate::components::{AgentId, Goal, GridPos, Obstacle, ObstacleShape};
 use crate::distance::{DistanceTable, DistanceTables};
 use crate::grid::{Cell, GridMap};
-use crate::resources::{AgentIndex, OccupancyGrid, WorldConfig};
+use crate::resources::{AgentIndex, ObstacleEpoch, OccupancyGrid, WorldConfig};
 
 /// Each agent's distance table to its own goal, by agent id.
 #[derive(Resource, Default, Debug, Clone)]
@@ -99,21 +99,16 @@ pub fn rasterize<'a>(
 /// Rebuilds [`OccupancyGrid`] when obstacles were added, changed or removed.
 pub fn rebuild_occupancy_grid(
     obstacles: Query<&Obstacle>,
-    changed: Query<(), Changed<Obstacle>>,
-    mut removed: RemovedComponents<Obstacle>,
+    epoch: Res<ObstacleEpoch>,
+    mut seen: Local<Option<u64>>,
     world: Res<WorldConfig>,
     mut grid: ResMut<OccupancyGrid>,
 ) {
-    let any_removed = removed.read().count() > 0;
-    if changed.is_empty() && !any_removed {
+    if *seen == Some(epoch.0) {
         return;
     }
-    let map = rasterize(
-        grid.map.height(),
-        grid.map.width(),
-        &world,
-        obstacles.iter(),
-    );
+    *seen = Some(epoch.0);
+    let map = rasterize(grid.map.height(), grid.map.width(), &world, obstacles.iter());
     if map != grid.map {
         grid.map = map;
         grid.version += 1;

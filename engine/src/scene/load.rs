@@ -7,8 +7,7 @@ use std::path::{Path, PathBuf};
 use super::error::{SceneError, display_file, ron_fix};
 use super::locate::{locate, parse_path};
 use super::model::{AgentsSpec, MapSpec, ObstacleSpec, PolicySpec, Scene, SceneSource};
-use crate::distance::{DistanceTable, UNREACHABLE};
-use crate::grid::{Cell, GridMap};
+use crate::grid::GridMap;
 use crate::map::{self, AgentPlacement, MapError, Origin, TestSetInstance};
 use crate::resources::{Boundary, RewardTable, RobotModel};
 use crate::rng::stream;
@@ -590,12 +589,10 @@ impl Scene {
                 ));
             }
         }
-        let mut tables: HashMap<Cell, u32> = HashMap::new();
+        // A goal is reachable exactly when it lies in the start's 4-connected component.
+        let (component, _) = map.components();
         for (i, (s, g)) in agents.starts.iter().zip(&agents.goals).enumerate() {
-            let d = *tables
-                .entry(*g)
-                .or_insert_with(|| DistanceTable::compute(map, *g).get(*s));
-            if d == UNREACHABLE {
+            if component[map.index(*s)] != component[map.index(*g)] {
                 return Err(self.error(
                     &self.agent_field(i, "goal"),
                     format!("goal {g}{} cannot be reached from start {s}", where_(i)),

@@ -252,11 +252,7 @@ pub fn capture_frames(
     grid: Res<OccupancyGrid>,
     mut rig: ResMut<CaptureRig>,
     mut outbox: ResMut<CaptureOutbox>,
-    obstacles: (
-        Query<&Obstacle>,
-        Query<(), Changed<Obstacle>>,
-        RemovedComponents<Obstacle>,
-    ),
+    obstacles: (Query<&Obstacle>, Res<ObstacleEpoch>, Local<Option<u64>>),
     agents: Query<(&AgentId, &MotionSegment, &RobotBody)>,
     mut cameras: Query<(
         Entity,
@@ -273,8 +269,9 @@ pub fn capture_frames(
     )>,
 ) {
     outbox.frames.clear();
-    let (all_obstacles, changed, mut removed) = obstacles;
-    if !changed.is_empty() || removed.read().count() > 0 {
+    let (all_obstacles, epoch, mut seen) = obstacles;
+    if *seen != Some(epoch.0) {
+        *seen = Some(epoch.0);
         rig.rebuild(&world_cfg, grid.map.width(), all_obstacles.iter());
     }
     let tick = clock.time_ns.checked_div(clock.tick_ns).unwrap_or(0) as u32;

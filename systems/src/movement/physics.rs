@@ -43,6 +43,7 @@ pub struct PhysicsWorld {
     agents: Vec<ColliderHandle>,
     obstacles: Vec<ColliderHandle>,
     built: bool,
+    obstacle_epoch: Option<u64>,
 }
 
 impl PhysicsWorld {
@@ -53,6 +54,7 @@ impl PhysicsWorld {
             agents: Vec::new(),
             obstacles: Vec::new(),
             built: false,
+            obstacle_epoch: None,
         }
     }
 
@@ -83,7 +85,8 @@ impl PhysicsWorld {
         // to refit every sub-step, the same covered area.
         for (top, bottom, left, right) in merge_cells(cells) {
             let (w, h) = ((right - left + 1) as f32 * s, (bottom - top + 1) as f32 * s);
-            let top_left = world_cfg.cell_center(Cell::new(top, left)) + glam::Vec2::new(-s, s) / 2.0;
+            let top_left =
+                world_cfg.cell_center(Cell::new(top, left)) + glam::Vec2::new(-s, s) / 2.0;
             let centre = top_left + glam::Vec2::new(w, -h) / 2.0;
             builders.push(ColliderBuilder::cuboid(w / 2.0, h / 2.0).translation(centre));
         }
@@ -157,19 +160,19 @@ pub fn check_physical_contacts(
     state: Res<EpisodeState>,
     mut physics: ResMut<PhysicsWorld>,
     obstacles: Query<&Obstacle>,
-    changed_obstacles: Query<(), Changed<Obstacle>>,
-    mut removed_obstacles: RemovedComponents<Obstacle>,
+    obstacle_epoch: Res<ObstacleEpoch>,
     mut agents: Query<(&AgentId, &RobotBody, &MotionSegment, &mut EpisodeStats)>,
     mut out: MessageWriter<PhysicalCollision>,
 ) {
-    let obstacles_changed = !changed_obstacles.is_empty() || removed_obstacles.read().count() > 0;
     if !config.enabled {
         return;
     }
+    let obstacles_changed = physics.obstacle_epoch != Some(obstacle_epoch.0);
     let physics = &mut *physics;
     if !physics.built || obstacles_changed {
         physics.rebuild_obstacles(&world_cfg, obstacles.iter());
         physics.built = true;
+        physics.obstacle_epoch = Some(obstacle_epoch.0);
     }
     let mut bodies: Vec<(u32, f32, glam::Vec2, MotionSegment)> = agents
         .iter()
@@ -245,7 +248,10 @@ mod tests {
             .collect();
         let rects = merge_cells(cells.clone());
         assert_eq!(rects, vec![(0, 1, 0, 1), (1, 2, 3, 3), (3, 3, 0, 0)]);
-        let covered: usize = rects.iter().map(|r| ((r.1 - r.0 + 1) * (r.3 - r.2 + 1)) as usize).sum();
+        let covered: usize = rects
+            .iter()
+            .map(|r| ((r.1 - r.0 + 1) * (r.3 - r.2 + 1)) as usize)
+            .sum();
         assert_eq!(covered, cells.len());
     }
 }

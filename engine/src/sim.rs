@@ -131,6 +131,12 @@ impl SimBuilder {
             .expect("the instance is resolved before plugins build")
     }
 
+    /// The world being built (its derived indexes — grid, agent index, goal distances — are
+    /// filled before plugins build).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
     /// The world being built.
     pub fn world_mut(&mut self) -> &mut World {
         &mut self.world

@@ -32,14 +32,11 @@ pub struct MetricsPlugin;
 
 impl Plugin for MetricsPlugin {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
-        let inst = sim.instance().clone();
-        let lb = inst
-            .agents
-            .starts
-            .iter()
-            .zip(&inst.agents.goals)
-            .map(|(s, g)| DistanceTable::compute(&inst.map, *g).get(*s) as u64)
-            .sum();
+        // The goal distance tables are already built (the Sync indexes are filled before
+        // plugins build); the bound is the sum of the starts' distances.
+        let starts = &sim.instance().agents.starts;
+        let tables = &sim.world().resource::<GoalDistances>().tables;
+        let lb = starts.iter().zip(tables).map(|(s, t)| t.get(*s) as u64).sum();
         sim.insert_resource(SocLowerBound(lb));
         sim.insert_resource(CommunicationLog::default());
         sim.add_systems(

@@ -16,10 +16,10 @@ pub mod bench;
 pub mod cli;
 
 pub use panofleet_capture as capture;
+pub use panofleet_dcc as dcc;
 pub use panofleet_engine as engine;
 pub use panofleet_systems as systems;
 pub use panofleet_thetaimu as thetaimu;
-pub use panofleet_dcc as dcc;
 
 /// The names most users need.
 pub mod prelude {

@@ -138,7 +138,10 @@ pub struct Obstacle {
     pub material: Material,
 }
 
-fn obstacles_changed(mut world: bevy_ecs::world::DeferredWorld, _: bevy_ecs::lifecycle::HookContext) {
+fn obstacles_changed(
+    mut world: bevy_ecs::world::DeferredWorld,
+    _: bevy_ecs::lifecycle::HookContext,
+) {
     if let Some(mut epoch) = world.get_resource_mut::<crate::resources::ObstacleEpoch>() {
         epoch.0 += 1;
     }

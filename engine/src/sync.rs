@@ -108,7 +108,12 @@ pub fn rebuild_occupancy_grid(
         return;
     }
     *seen = Some(epoch.0);
-    let map = rasterize(grid.map.height(), grid.map.width(), &world, obstacles.iter());
+    let map = rasterize(
+        grid.map.height(),
+        grid.map.width(),
+        &world,
+        obstacles.iter(),
+    );
     if map != grid.map {
         grid.map = map;
         grid.version += 1;

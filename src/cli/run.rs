@@ -4,11 +4,11 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use clap::Args;
 use crate::engine::io::write_atomic;
 use crate::prelude::*;
 use crate::systems::metrics::{TrajectoryLog, summarize};
 use crate::systems::render::topdown;
+use clap::Args;
 
 use super::CliError;
 

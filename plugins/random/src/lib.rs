@@ -4,7 +4,7 @@
 
 use bevy_ecs::prelude::*;
 use panofleet_engine::prelude::*;
-use panofleet_engine::rng::{stream, StreamRng};
+use panofleet_engine::rng::{StreamRng, stream};
 use rand::RngExt;
 use serde::Deserialize;
 
@@ -30,9 +30,13 @@ impl PolicyFactory for RandomPolicy {
     }
 
     fn plugin(&self, spec: &PolicySpec, scene: &Scene) -> Result<Box<dyn Plugin>, SceneError> {
-        let settings: RandomSettings = spec
-            .settings()
-            .map_err(|e| scene.error("policy", format!("bad Random settings: {}", e.code), "write `Random()` or `Random(observe: true)`"))?;
+        let settings: RandomSettings = spec.settings().map_err(|e| {
+            scene.error(
+                "policy",
+                format!("bad Random settings: {}", e.code),
+                "write `Random()` or `Random(observe: true)`",
+            )
+        })?;
         Ok(Box::new(RandomPlugin { settings }))
     }
 }
@@ -57,7 +61,11 @@ impl Plugin for RandomPlugin {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
         let seed = sim.scene().seed;
         let n = sim.instance().agents.starts.len();
-        sim.insert_resource(RandomState { rngs: (0..n).map(|i| stream(seed, "random.actions", i as u64)).collect() });
+        sim.insert_resource(RandomState {
+            rngs: (0..n)
+                .map(|i| stream(seed, "random.actions", i as u64))
+                .collect(),
+        });
         if self.settings.observe {
             sim.enable_observations();
         }

@@ -36,7 +36,11 @@ impl Plugin for MetricsPlugin {
         // plugins build); the bound is the sum of the starts' distances.
         let starts = &sim.instance().agents.starts;
         let tables = &sim.world().resource::<GoalDistances>().tables;
-        let lb = starts.iter().zip(tables).map(|(s, t)| t.get(*s) as u64).sum();
+        let lb = starts
+            .iter()
+            .zip(tables)
+            .map(|(s, t)| t.get(*s) as u64)
+            .sum();
         sim.insert_resource(SocLowerBound(lb));
         sim.insert_resource(CommunicationLog::default());
         sim.add_systems(

@@ -1,0 +1,25 @@
+//! panofleet's integration tests, one test binary (one link of the whole engine instead of
+//! one per file): run one area with `cargo test -p panofleet-tests --test suite <module>::`.
+
+mod bench;
+mod capture_cli;
+mod capture_frames;
+mod cli_run;
+mod dcc_parity;
+mod dcc_runtime;
+mod determinism;
+mod golden_env;
+mod golden_observations;
+mod imu_simulation;
+mod planners;
+mod readme_example;
+mod render_backprojection;
+mod render_projection_golden;
+mod scene_errors;
+mod scene_files;
+mod step_rules_properties;
+mod thetaimu_capture;
+mod thetaimu_format;
+mod train_cli;
+mod validation;
+mod world_model;

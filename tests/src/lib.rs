@@ -107,6 +107,15 @@ pub fn cells(v: &serde_json::Value) -> Vec<Cell> {
         .collect()
 }
 
+/// Parses a list of rewards (JSON numbers, as f32 like the engine's).
+pub fn rewards(v: &serde_json::Value) -> Vec<f32> {
+    v.as_array()
+        .expect("list of rewards")
+        .iter()
+        .map(|r| r.as_f64().expect("a number") as f32)
+        .collect()
+}
+
 /// Parses a list of action indices.
 pub fn actions(v: &serde_json::Value) -> Vec<Action> {
     v.as_array()

@@ -312,17 +312,14 @@ impl Trainer {
         let curriculum = imitation_curriculum(&cfg);
         let round = self.state.rounds;
         let first = round * (im.episodes_per_round as u64 + 1_000_000);
-        let specs: Vec<EpisodeSpec> = (0..im.episodes_per_round as u64)
-            .map(|e| {
-                draw_episode(
-                    &curriculum,
-                    cfg.seed,
-                    first + e,
-                    cfg.fov,
-                    cfg.max_episode_steps,
-                )
-            })
-            .collect::<Result<_, _>>()?;
+        let draw = |seed: u64,
+                    count: u64|
+         -> Result<Vec<EpisodeSpec>, crate::episodes::EpisodeError> {
+            (0..count)
+                .map(|e| draw_episode(&curriculum, seed, first + e, cfg.fov, cfg.max_episode_steps))
+                .collect()
+        };
+        let specs = draw(cfg.seed, im.episodes_per_round as u64)?;
         progress.step(
             self.state.step,
             self.total_steps(),
@@ -337,17 +334,7 @@ impl Trainer {
             Recorded::All,
         )?;
         // Greedy evaluation on a quarter as many instances of the same distribution.
-        let eval_specs: Vec<EpisodeSpec> = (0..(im.episodes_per_round as u64 / 4).max(1))
-            .map(|e| {
-                draw_episode(
-                    &curriculum,
-                    cfg.seed ^ 0x5eed,
-                    first + e,
-                    cfg.fov,
-                    cfg.max_episode_steps,
-                )
-            })
-            .collect::<Result<_, _>>()?;
+        let eval_specs = draw(cfg.seed ^ 0x5eed, (im.episodes_per_round as u64 / 4).max(1))?;
         progress.step(
             self.state.step,
             self.total_steps(),

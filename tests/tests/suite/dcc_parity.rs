@@ -198,12 +198,7 @@ fn dcc_free_running_episode_follows_the_golden_trajectory_and_rewards() {
                 "{name}: positions at step {t}"
             );
             assert!(sim.tick(), "{name}: episode ended early at step {t}");
-            let want: Vec<f32> = step["rewards"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|r| r.as_f64().unwrap() as f32)
-                .collect();
+            let want = rewards(&step["rewards"]);
             assert_eq!(
                 sim.resource::<StepOutcome>().rewards,
                 want,

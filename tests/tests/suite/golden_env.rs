@@ -35,12 +35,7 @@ fn golden_env_traces_reproduce_exactly() {
                 "{}: positions after step {t}",
                 file.display()
             );
-            let want: Vec<f32> = step["rewards"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|r| r.as_f64().unwrap() as f32)
-                .collect();
+            let want = rewards(&step["rewards"]);
             assert_eq!(
                 sim.resource::<StepOutcome>().rewards,
                 want,

@@ -51,12 +51,7 @@ fn golden_dcc_observations_match_at_every_step() {
                     file.display()
                 );
                 sim.tick();
-                let want: Vec<f32> = step["rewards"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|r| r.as_f64().unwrap() as f32)
-                    .collect();
+                let want = rewards(&step["rewards"]);
                 assert_eq!(
                     sim.resource::<StepOutcome>().rewards,
                     want,

@@ -543,14 +543,14 @@ pub fn validate_imus(scene: &Scene) -> Result<(), SceneError> {
                 "use e.g. (0.0, 24.0, -41.6) (µT, east/north/up)",
             ));
         }
-        if let MountTargets::Agents(list) = &spec.agents {
-            if list.is_empty() {
-                return Err(scene.error(
-                    &format!("imus[{i}].agents"),
-                    "the agent list is empty",
-                    "list agent ids, e.g. Agents([0, 2]), or write All",
-                ));
-            }
+        if let MountTargets::Agents(list) = &spec.agents
+            && list.is_empty()
+        {
+            return Err(scene.error(
+                &format!("imus[{i}].agents"),
+                "the agent list is empty",
+                "list agent ids, e.g. Agents([0, 2]), or write All",
+            ));
         }
     }
     Ok(())

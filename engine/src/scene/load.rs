@@ -184,7 +184,7 @@ impl Scene {
 
     /// Checks the settings that do not need the map.
     fn validate_settings(&self) -> Result<(), SceneError> {
-        if self.fov < 3 || self.fov % 2 == 0 {
+        if self.fov < 3 || self.fov.is_multiple_of(2) {
             return Err(self.error(
                 "fov",
                 format!(
@@ -277,14 +277,14 @@ impl Scene {
                 "use e.g. 8",
             ));
         }
-        if let Some(h) = self.walls.height {
-            if !(h > 0.0) {
-                return Err(self.error(
-                    "walls.height",
-                    "wall height must be positive",
-                    "use e.g. 2.5 (metres)",
-                ));
-            }
+        if let Some(h) = self.walls.height
+            && !(h > 0.0)
+        {
+            return Err(self.error(
+                "walls.height",
+                "wall height must be positive",
+                "use e.g. 2.5 (metres)",
+            ));
         }
         for (i, o) in self.obstacles.iter().enumerate() {
             let (height, ok, what) = match o {

@@ -50,8 +50,8 @@ pub fn agent_colour(i: usize) -> [u8; 3] {
 }
 
 fn blend(p: &mut Rgb<u8>, c: [u8; 3], alpha: f32) {
-    for k in 0..3 {
-        p.0[k] = (p.0[k] as f32 * (1.0 - alpha) + c[k] as f32 * alpha).round() as u8;
+    for (channel, target) in p.0.iter_mut().zip(c) {
+        *channel = (*channel as f32 * (1.0 - alpha) + target as f32 * alpha).round() as u8;
     }
 }
 

@@ -129,11 +129,19 @@ pub struct DqnConfig {
     pub buffer_capacity: usize,
     /// Transitions in the buffer before learning starts.
     pub learning_starts: usize,
-    /// Actors fetch the learner's weights every this many of their own ticks.
-    pub actor_update_ticks: u64,
-    /// Most learner steps per agent-0 transition added (keeps the replay ratio bounded on a
-    /// small machine; 0 = no bound).
-    pub max_replay_ratio: f64,
+    /// Learner steps per agent-0 transition added to the replay (after `learning_starts`).
+    /// The stage runs in rounds — every actor plays one episode with the weights of the
+    /// round's start while the learner trains on the rounds before — so that the run is the
+    /// same for any thread count and resumes exactly; this ratio fixes how much the learner
+    /// trains per round.
+    pub replay_ratio: f64,
+    /// DQfD's demonstrations: LaCAM episodes over the imitation range (every agent of every
+    /// tick) played at the start of the stage and kept in a replay of their own for the whole
+    /// stage; 0 = pure DQN (the thesis).
+    pub demonstrations: usize,
+    /// Share of every batch drawn from the demonstrations; those samples also get the
+    /// imitation stage's large-margin loss (`imitation.margin_weight`, `imitation.margin`).
+    pub demo_fraction: f64,
 }
 
 /// Learner settings.
@@ -160,6 +168,11 @@ pub struct LearnerConfig {
     pub priority_beta: f64,
     /// Most agents of a sample's team (agent 0, its partners and theirs).
     pub team_limit: usize,
+    /// GRU burn-in (R2D2; DCC: 20): the sampled agent's state entering the trained tick is
+    /// recomputed by the online network from its stored state this many ticks earlier over the
+    /// stored teams in between, and the state at the bootstrap tick likewise by the target
+    /// network; 0 uses the stored states as they are.
+    pub burn_in: usize,
 }
 
 impl Default for TrainConfig {
@@ -216,8 +229,9 @@ impl Default for DqnConfig {
             epsilon_base: 0.4,
             buffer_capacity: 262_144,
             learning_starts: 50_000,
-            actor_update_ticks: 200,
-            max_replay_ratio: 0.0,
+            replay_ratio: 0.25,
+            demonstrations: 0,
+            demo_fraction: 0.25,
         }
     }
 }
@@ -235,6 +249,7 @@ impl Default for LearnerConfig {
             priority_alpha: 0.6,
             priority_beta: 0.4,
             team_limit: 8,
+            burn_in: 20,
         }
     }
 }
@@ -374,6 +389,38 @@ impl TrainConfig {
         if l.target_update == 0 {
             return Err(err("learner.target_update", "is 0".into(), "use e.g. 1750"));
         }
+        if l.burn_in > 256 {
+            return Err(err(
+                "learner.burn_in",
+                format!("{} ticks is longer than any episode", l.burn_in),
+                "use e.g. 20 (DCC), or 0 for the stored states",
+            ));
+        }
+        if self.dqn.steps > 0 && !(self.dqn.replay_ratio > 0.0 && self.dqn.replay_ratio.is_finite())
+        {
+            return Err(err(
+                "dqn.replay_ratio",
+                format!("{} is not a positive number", self.dqn.replay_ratio),
+                "use e.g. 0.25 learner steps per added transition",
+            ));
+        }
+        if !(0.0..1.0).contains(&self.dqn.demo_fraction) {
+            return Err(err(
+                "dqn.demo_fraction",
+                format!("{} is not in [0, 1)", self.dqn.demo_fraction),
+                "use e.g. 0.25 (DQfD) so that actor data fills the rest of a batch",
+            ));
+        }
+        if self.dqn.steps > 0 && self.dqn.learning_starts > self.dqn.buffer_capacity {
+            return Err(err(
+                "dqn.learning_starts",
+                format!(
+                    "{} is more than the buffer holds ({})",
+                    self.dqn.learning_starts, self.dqn.buffer_capacity
+                ),
+                "use a learning_starts of at most buffer_capacity",
+            ));
+        }
         if self.dqn.steps > 0 && self.dqn.actors == 0 {
             return Err(err("dqn.actors", "is 0".into(), "use at least 1 actor"));
         }
@@ -445,6 +492,18 @@ mod tests {
         assert_eq!(c.learner.lr_at(0), 2e-4);
         assert_eq!(c.learner.lr_at(40_000), 1e-4);
         assert_eq!(c.learner.lr_at(80_000), 5e-5);
+        assert_eq!(c.learner.burn_in, 20);
+    }
+
+    #[test]
+    fn a_dqn_stage_without_a_replay_ratio_is_refused() {
+        let e =
+            TrainConfig::from_ron("(dqn: (replay_ratio: 0.0))", Path::new("c.ron")).unwrap_err();
+        let m = e.to_string();
+        assert!(
+            m.contains("`dqn.replay_ratio`") && m.contains("0.25"),
+            "{m}"
+        );
     }
 
     #[test]

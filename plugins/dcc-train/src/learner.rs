@@ -18,8 +18,8 @@ use panofleet_systems::communication::CommunicationScope;
 
 use crate::config::LearnerConfig;
 use crate::model::{DccModel, TeamBatch};
-use crate::replay::Transition;
-use crate::team::{NO_ACTION, TeamStep, from_bf16};
+use crate::replay::{Sequence, Transition};
+use crate::team::{NO_ACTION, TeamStep, from_bf16, to_bf16};
 
 /// A learner state that cannot be saved or restored.
 #[derive(Debug, thiserror::Error)]
@@ -60,19 +60,26 @@ pub struct Learner {
     target_weights: DccWeights,
     device: Device,
     config: LearnerConfig,
+    threads: usize,
     /// Learner steps taken.
     pub step: u64,
 }
 
-/// Q-values of member 0 of `step` under a runtime network, with the stored pairs.
-pub fn runtime_q(
+/// Runs a runtime network on the stored team of `step` with its stored pairs, member 0's
+/// incoming state replaced by `member0` when given; the Q-values and the states leaving the
+/// tick are then in `buffers` (`q`, `hidden`, member order).
+fn runtime_forward(
     network: &DccNetwork,
     step: &TeamStep,
+    member0: Option<&[f32]>,
     buffers: &mut DccBuffers,
-) -> [f32; ACTIONS] {
+) {
     let m = step.members();
     let obs: Vec<f32> = step.observations.iter().map(|&v| v as f32).collect();
-    let hidden: Vec<f32> = step.hidden.iter().map(|&v| from_bf16(v)).collect();
+    let mut hidden: Vec<f32> = step.hidden.iter().map(|&v| from_bf16(v)).collect();
+    if let Some(h) = member0 {
+        hidden[..HIDDEN].copy_from_slice(h);
+    }
     let last: Vec<Option<Action>> = step
         .last_actions
         .iter()
@@ -109,9 +116,50 @@ pub fn runtime_q(
         .extend(step.pairs.iter().map(|&(i, j)| (i as u32, j as u32)));
     network.communicate(&positions, buffers);
     network.q_values(buffers);
+}
+
+/// Q-values of member 0 of `step` under a runtime network, with the stored pairs.
+pub fn runtime_q(
+    network: &DccNetwork,
+    step: &TeamStep,
+    buffers: &mut DccBuffers,
+) -> [f32; ACTIONS] {
+    runtime_forward(network, step, None, buffers);
     let mut q = [0.0; ACTIONS];
     q.copy_from_slice(&buffers.q[..ACTIONS]);
     q
+}
+
+/// R2D2's burn-in: member 0's GRU state entering tick `t` of `sequence`, recomputed by
+/// `network` from the state stored at tick t − `ticks` (or the episode start) through the
+/// stored teams of the ticks in between — each tick's partners keep their stored states and
+/// the stored pairs. The state leaving a tick is the state entering the next.
+pub fn burn_in(
+    network: &DccNetwork,
+    sequence: &Sequence,
+    t: usize,
+    ticks: usize,
+    buffers: &mut DccBuffers,
+) -> Vec<f32> {
+    let start = t.saturating_sub(ticks);
+    let mut h: Vec<f32> = sequence.steps[start].hidden[..HIDDEN]
+        .iter()
+        .map(|&v| from_bf16(v))
+        .collect();
+    for step in &sequence.steps[start..t] {
+        runtime_forward(network, step, Some(&h), buffers);
+        h.copy_from_slice(&buffers.hidden[..HIDDEN]);
+    }
+    h
+}
+
+/// `step` with member 0's incoming state replaced (stored as bf16, as every state is).
+fn with_member0(step: &TeamStep, h: &[f32]) -> TeamStep {
+    let mut s = step.clone();
+    for (d, &v) in s.hidden[..HIDDEN].iter_mut().zip(h) {
+        *d = to_bf16(v);
+    }
+    s
 }
 
 impl Learner {
@@ -125,8 +173,16 @@ impl Learner {
             target_weights: weights.clone(),
             device,
             config,
+            threads: 1,
             step: 0,
         }
+    }
+
+    /// Threads for the burn-in (each sample is burnt in alone, so the result does not depend
+    /// on the count).
+    pub fn with_threads(mut self, threads: usize) -> Self {
+        self.threads = threads.max(1);
+        self
     }
 
     /// The current online weights.
@@ -156,13 +212,15 @@ impl Learner {
         self.set_target(&w);
     }
 
-    /// The n-step targets R_t of the transitions.
-    pub fn targets(&self, transitions: &[Transition]) -> Vec<f32> {
+    /// The n-step targets R_t of the transitions, bootstrapping from `next` (the states at
+    /// t + n, `None` where the return does not bootstrap).
+    pub fn targets(&self, transitions: &[Transition], next: &[Option<TeamStep>]) -> Vec<f32> {
         let mut buffers = DccBuffers::default();
         transitions
             .iter()
-            .map(|t| {
-                let boot = t.next_state(self.config.n_steps).map_or(0.0, |next| {
+            .zip(next)
+            .map(|(t, next)| {
+                let boot = next.as_ref().map_or(0.0, |next| {
                     let q = runtime_q(&self.target, next, &mut buffers);
                     q.iter().copied().fold(f32::NEG_INFINITY, f32::max)
                 });
@@ -171,18 +229,77 @@ impl Learner {
             .collect()
     }
 
+    /// The trained state of each transition and its bootstrap state at t + n; with burn-in,
+    /// member 0's incoming state in the first recomputed by the online network and in the
+    /// second by the target network (R2D2: both networks burn in), in parallel over samples.
+    pub fn batch_states(
+        &self,
+        transitions: &[Transition],
+    ) -> (Vec<TeamStep>, Vec<Option<TeamStep>>) {
+        let n = self.config.n_steps;
+        let ticks = self.config.burn_in;
+        if ticks == 0 {
+            return (
+                transitions.iter().map(|t| t.state().clone()).collect(),
+                transitions
+                    .iter()
+                    .map(|t| t.next_state(n).cloned())
+                    .collect(),
+            );
+        }
+        let online = self.runtime();
+        let target = &self.target;
+        let mut out: Vec<(TeamStep, Option<TeamStep>)> = Vec::with_capacity(transitions.len());
+        let chunk = transitions.len().div_ceil(self.threads).max(1);
+        std::thread::scope(|s| {
+            let handles: Vec<_> = transitions
+                .chunks(chunk)
+                .map(|part| {
+                    let online = &online;
+                    s.spawn(move || {
+                        let mut buffers = DccBuffers::default();
+                        part.iter()
+                            .map(|tr| {
+                                let h = burn_in(online, &tr.sequence, tr.t, ticks, &mut buffers);
+                                let state = with_member0(tr.state(), &h);
+                                let next = tr.next_state(n).map(|next| {
+                                    let h = burn_in(
+                                        target,
+                                        &tr.sequence,
+                                        tr.t + n,
+                                        ticks,
+                                        &mut buffers,
+                                    );
+                                    with_member0(next, &h)
+                                });
+                                (state, next)
+                            })
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            for h in handles {
+                out.extend(h.join().expect("burn-in thread"));
+            }
+        });
+        out.into_iter().unzip()
+    }
+
     /// One gradient step on a batch; `weights` are the importance weights; `margin` = (λ, l)
-    /// adds the large-margin loss towards each state's expert action. Returns the statistics
-    /// and the TD errors (for new priorities).
+    /// adds the large-margin loss towards the expert action of the samples marked in
+    /// `expert` (all samples when `expert` is empty; DQfD applies it to demonstrations only).
+    /// Returns the statistics and the TD errors (for new priorities).
     pub fn train_step(
         &mut self,
         transitions: &[Transition],
         weights: &[f32],
         margin: Option<(f32, f32)>,
+        expert_samples: &[bool],
     ) -> (StepStats, Vec<f32>) {
         let b = transitions.len();
-        let targets = self.targets(transitions);
-        let states: Vec<&TeamStep> = transitions.iter().map(|t| t.state()).collect();
+        let (states, next) = self.batch_states(transitions);
+        let targets = self.targets(transitions, &next);
+        let states: Vec<&TeamStep> = states.iter().collect();
         let batch = TeamBatch::new(&states, self.model.fov(), &self.device);
         let q = self.model.forward_agent(&batch);
         let mut taken = vec![0f32; b * ACTIONS];
@@ -216,21 +333,29 @@ impl Learner {
             let best = (q.clone() + tensor(margins, [b, ACTIONS]))
                 .max_dim(1)
                 .reshape([b]);
-            let margin_loss = ((best - q_expert) * weight_t).mean();
+            let mask: Vec<f32> = (0..b)
+                .map(|i| expert_samples.get(i).is_none_or(|&e| e) as u8 as f32)
+                .collect();
+            let marked = mask.iter().sum::<f32>().max(1.0);
+            let mask_t: Tensor<1> = Tensor::from_data(TensorData::new(mask, [b]), &self.device);
+            let margin_loss = ((best - q_expert) * weight_t * mask_t).sum() / marked;
             margin_value = scalar(&margin_loss);
             loss = loss + margin_loss * lambda;
         }
         let q_data = q.clone().detach().into_data();
         let q_values = q_data.as_slice::<f32>().expect("f32").to_vec();
+        // Agreement with the expert over the expert samples (all when none are marked).
+        let is_expert = |i: usize| expert_samples.get(i).is_none_or(|&e| e);
+        let experts = (0..b).filter(|&i| is_expert(i)).count();
         let agreement = states
             .iter()
             .enumerate()
             .filter(|(i, s)| {
                 let row = &q_values[i * ACTIONS..(i + 1) * ACTIONS];
-                panofleet_systems::inference::argmax(row) == s.expert as usize
+                is_expert(*i) && panofleet_systems::inference::argmax(row) == s.expert as usize
             })
             .count() as f32
-            / b as f32;
+            / experts.max(1) as f32;
         let errors: Vec<f32> = diff
             .detach()
             .into_data()
@@ -305,4 +430,136 @@ impl Learner {
 fn scalar<const D: usize>(t: &Tensor<D>) -> f32 {
     let data = t.clone().detach().into_data();
     data.as_slice::<f32>().expect("f32")[0]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::CurriculumConfig;
+    use crate::curriculum::Curriculum;
+    use crate::episodes::{Driver, Recorded, draw_episode, play_episode};
+
+    #[test]
+    fn burning_in_with_the_network_that_played_reproduces_the_stored_states() {
+        let weights = DccWeights::random(3, 4).unwrap();
+        let network = Arc::new(DccNetwork::new(&weights).unwrap());
+        let mut c = Curriculum::new(CurriculumConfig::default());
+        c.open_all(4, 10);
+        let spec = draw_episode(&c, 2, 1, 3, 40).unwrap();
+        let ep = play_episode(
+            &network,
+            &spec,
+            Driver::Network { epsilon: 0.3 },
+            Recorded::AgentZero,
+            32,
+        )
+        .unwrap();
+        let seq = Sequence {
+            steps: ep.steps.into_iter().next().unwrap(),
+            terminal: ep.solved,
+        };
+        assert!(seq.steps.len() > 12, "{} ticks", seq.steps.len());
+        let t = seq.steps.len() - 1;
+        let stored: Vec<f32> = seq.steps[t].hidden[..HIDDEN]
+            .iter()
+            .map(|&v| from_bf16(v))
+            .collect();
+        let mut buffers = DccBuffers::default();
+        let h = burn_in(&network, &seq, t, 10, &mut buffers);
+        let err = h
+            .iter()
+            .zip(&stored)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        // Partners' states are stored as bf16 (8 significant bits): the only difference.
+        assert!(err < 2e-2, "max |Δh| {err}");
+        // Another network burns in to another state, and no burn-in is the stored state.
+        let other = DccNetwork::new(&DccWeights::random(3, 5).unwrap()).unwrap();
+        let g = burn_in(&other, &seq, t, 10, &mut buffers);
+        let diff = g
+            .iter()
+            .zip(&stored)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(diff > 0.1, "max |Δh| {diff}");
+        assert_eq!(burn_in(&other, &seq, t, 0, &mut buffers), stored);
+    }
+
+    #[test]
+    fn the_burnt_in_batch_is_the_same_for_any_thread_count() {
+        let weights = DccWeights::random(3, 6).unwrap();
+        let network = Arc::new(DccNetwork::new(&weights).unwrap());
+        let mut c = Curriculum::new(CurriculumConfig::default());
+        c.open_all(4, 10);
+        let spec = draw_episode(&c, 9, 0, 3, 30).unwrap();
+        let ep = play_episode(
+            &network,
+            &spec,
+            Driver::Network { epsilon: 0.5 },
+            Recorded::AgentZero,
+            8,
+        )
+        .unwrap();
+        let seq = Arc::new(Sequence {
+            steps: ep.steps.into_iter().next().unwrap(),
+            terminal: ep.solved,
+        });
+        let transitions: Vec<Transition> = (0..seq.steps.len())
+            .filter_map(|t| Transition::new(seq.clone(), t, 2, 0.99))
+            .collect();
+        let config = LearnerConfig {
+            burn_in: 5,
+            ..Default::default()
+        };
+        let device = Device::flex().autodiff();
+        let one = Learner::new(&weights, config.clone(), device.clone());
+        let three = Learner::new(&weights, config, device).with_threads(3);
+        let (a, an) = one.batch_states(&transitions);
+        let (b, bn) = three.batch_states(&transitions);
+        assert_eq!(a, b);
+        assert_eq!(an, bn);
+        assert_eq!(a.len(), transitions.len());
+    }
+
+    #[test]
+    fn the_margin_loss_applies_to_the_marked_samples_only() {
+        let weights = DccWeights::random(3, 8).unwrap();
+        let network = Arc::new(DccNetwork::new(&weights).unwrap());
+        let mut c = Curriculum::new(CurriculumConfig::default());
+        c.open_all(3, 10);
+        let spec = draw_episode(&c, 4, 2, 3, 20).unwrap();
+        let ep = play_episode(
+            &network,
+            &spec,
+            Driver::Network { epsilon: 0.5 },
+            Recorded::AgentZero,
+            8,
+        )
+        .unwrap();
+        let seq = Arc::new(Sequence {
+            steps: ep.steps.into_iter().next().unwrap(),
+            terminal: ep.solved,
+        });
+        let tr: Vec<Transition> = (0..seq.steps.len())
+            .filter_map(|t| Transition::new(seq.clone(), t, 2, 0.99))
+            .take(6)
+            .collect();
+        let w = vec![1.0; tr.len()];
+        let config = LearnerConfig {
+            burn_in: 0,
+            ..Default::default()
+        };
+        let device = Device::flex().autodiff();
+        let fresh = || Learner::new(&weights, config.clone(), device.clone());
+        let (none, _) = fresh().train_step(&tr, &w, Some((1.0, 0.8)), &vec![false; tr.len()]);
+        assert_eq!(none.margin_loss, 0.0);
+        let (all, _) = fresh().train_step(&tr, &w, Some((1.0, 0.8)), &[]);
+        let (marked, _) = fresh().train_step(&tr, &w, Some((1.0, 0.8)), &vec![true; tr.len()]);
+        assert!(all.margin_loss > 0.0);
+        assert_eq!(all.margin_loss, marked.margin_loss);
+        let mut half = vec![false; tr.len()];
+        half[0] = true;
+        let (one, _) = fresh().train_step(&tr, &w, Some((1.0, 0.8)), &half);
+        assert!(one.margin_loss > 0.0 && one.margin_loss != all.margin_loss);
+    }
 }

@@ -1,8 +1,12 @@
 //! Prioritized experience replay (Schaul et al. 2016; as in DHC/DCC: α 0.6, β 0.4) of
 //! recorded agent sequences: a ring of transition slots, each one tick t of a sequence, with
 //! a sum tree over priorities^α, proportional sampling and importance weights; and the n-step
-//! return of a transition (eq. 2.5's R_t).
+//! return of a transition (eq. 2.5's R_t). A buffer saves to and loads from a checkpoint file
+//! bit for bit (sequences, slots, priorities, ring position), so that a resumed DQN stage
+//! samples exactly what an uninterrupted one would.
 
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use rand::RngExt;
@@ -72,6 +76,16 @@ impl Transition {
     pub fn next_state(&self, n: usize) -> Option<&TeamStep> {
         (self.discount > 0.0).then(|| &self.sequence.steps[self.t + n])
     }
+}
+
+/// A replay file that cannot be written or read back.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: replay buffer: {message}; delete the checkpoint folder to start afresh")]
+pub struct ReplayFileError {
+    /// The file.
+    pub file: PathBuf,
+    /// What is wrong (with the byte offset for damaged files).
+    pub message: String,
 }
 
 /// Sum tree over slot priorities.
@@ -237,6 +251,264 @@ impl Replay {
     }
 }
 
+const MAGIC: &[u8; 8] = b"PFREPLAY";
+const VERSION: u32 = 1;
+
+/// FNV-1a over the payload: a damaged file is refused instead of read wrongly.
+fn checksum(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl Reader<'_> {
+    fn take(&mut self, n: usize, what: &str) -> Result<&[u8], String> {
+        if self.bytes.len() - self.at < n {
+            return Err(format!(
+                "truncated at byte {} (reading {what}, {n} bytes wanted, {} left)",
+                self.at,
+                self.bytes.len() - self.at
+            ));
+        }
+        let s = &self.bytes[self.at..self.at + n];
+        self.at += n;
+        Ok(s)
+    }
+    fn u8(&mut self, what: &str) -> Result<u8, String> {
+        Ok(self.take(1, what)?[0])
+    }
+    fn u16(&mut self, what: &str) -> Result<u16, String> {
+        Ok(u16::from_le_bytes(
+            self.take(2, what)?.try_into().expect("2 bytes"),
+        ))
+    }
+    fn u32(&mut self, what: &str) -> Result<u32, String> {
+        Ok(u32::from_le_bytes(
+            self.take(4, what)?.try_into().expect("4 bytes"),
+        ))
+    }
+    fn u64(&mut self, what: &str) -> Result<u64, String> {
+        Ok(u64::from_le_bytes(
+            self.take(8, what)?.try_into().expect("8 bytes"),
+        ))
+    }
+    fn f32(&mut self, what: &str) -> Result<f32, String> {
+        Ok(f32::from_bits(self.u32(what)?))
+    }
+    fn f64(&mut self, what: &str) -> Result<f64, String> {
+        Ok(f64::from_bits(self.u64(what)?))
+    }
+    /// A count that must not exceed `max` (a damaged count would otherwise allocate wildly).
+    fn count(&mut self, max: usize, what: &str) -> Result<usize, String> {
+        let at = self.at;
+        let n = self.u64(what)? as usize;
+        if n > max {
+            return Err(format!(
+                "{what} {n} at byte {at} is larger than possible ({max})"
+            ));
+        }
+        Ok(n)
+    }
+}
+
+fn put_step(out: &mut Vec<u8>, s: &TeamStep) {
+    out.extend((s.observations.len() as u64).to_le_bytes());
+    out.extend(&s.observations);
+    out.extend((s.hidden.len() as u64).to_le_bytes());
+    for h in &s.hidden {
+        out.extend(h.to_le_bytes());
+    }
+    out.extend((s.last_actions.len() as u64).to_le_bytes());
+    out.extend(&s.last_actions);
+    for &(r, c) in &s.offsets {
+        out.extend([r as u8, c as u8]);
+    }
+    out.extend((s.pairs.len() as u64).to_le_bytes());
+    for &(i, j) in &s.pairs {
+        out.extend([i, j]);
+    }
+    out.extend([s.action, s.expert]);
+    out.extend(s.reward.to_bits().to_le_bytes());
+}
+
+fn get_step(r: &mut Reader) -> Result<TeamStep, String> {
+    let left = r.bytes.len();
+    let n = r.count(left, "observation bytes")?;
+    let observations = r.take(n, "observations")?.to_vec();
+    let n = r.count(left / 2, "hidden values")?;
+    let hidden = (0..n)
+        .map(|_| r.u16("hidden state"))
+        .collect::<Result<Vec<_>, _>>()?;
+    let m = r.count(255, "team members")?;
+    let last_actions = r.take(m, "last actions")?.to_vec();
+    let offsets = (0..m)
+        .map(|_| Ok((r.u8("offset")? as i8, r.u8("offset")? as i8)))
+        .collect::<Result<Vec<_>, String>>()?;
+    let p = r.count(left / 2, "pairs")?;
+    let pairs = (0..p)
+        .map(|_| Ok((r.u8("pair")?, r.u8("pair")?)))
+        .collect::<Result<Vec<_>, String>>()?;
+    Ok(TeamStep {
+        observations,
+        hidden,
+        last_actions,
+        offsets,
+        pairs,
+        action: r.u8("action")?,
+        expert: r.u8("expert action")?,
+        reward: r.f32("reward")?,
+    })
+}
+
+impl Replay {
+    /// The buffer as bytes: header, the distinct sequences, then every slot (sequence index,
+    /// tick, return, discount, priority), then a checksum.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        out.extend(MAGIC);
+        out.extend(VERSION.to_le_bytes());
+        out.extend((self.slots.len() as u64).to_le_bytes());
+        for v in [self.next as u64, self.len as u64, self.added] {
+            out.extend(v.to_le_bytes());
+        }
+        out.extend(self.max_priority.to_bits().to_le_bytes());
+        out.extend(self.alpha.to_bits().to_le_bytes());
+        let mut index: HashMap<*const Sequence, u64> = HashMap::new();
+        let mut sequences: Vec<&Arc<Sequence>> = Vec::new();
+        for tr in self.slots.iter().flatten() {
+            index.entry(Arc::as_ptr(&tr.sequence)).or_insert_with(|| {
+                sequences.push(&tr.sequence);
+                sequences.len() as u64 - 1
+            });
+        }
+        out.extend((sequences.len() as u64).to_le_bytes());
+        for seq in &sequences {
+            out.push(seq.terminal as u8);
+            out.extend((seq.steps.len() as u64).to_le_bytes());
+            for s in &seq.steps {
+                put_step(&mut out, s);
+            }
+        }
+        for (slot, tr) in self.slots.iter().enumerate() {
+            match tr {
+                None => out.push(0),
+                Some(tr) => {
+                    out.push(1);
+                    out.extend(index[&Arc::as_ptr(&tr.sequence)].to_le_bytes());
+                    out.extend((tr.t as u64).to_le_bytes());
+                    out.extend(tr.reward.to_bits().to_le_bytes());
+                    out.extend(tr.discount.to_bits().to_le_bytes());
+                    out.extend(self.tree.get(slot).to_bits().to_le_bytes());
+                }
+            }
+        }
+        let sum = checksum(&out);
+        out.extend(sum.to_le_bytes());
+        out
+    }
+
+    /// A buffer from [`Replay::to_bytes`]; `Err` names what is damaged and where.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, String> {
+        if bytes.len() < MAGIC.len() + 12 || &bytes[..MAGIC.len()] != MAGIC {
+            return Err("not a panofleet replay file (bad magic)".into());
+        }
+        let (payload, sum) = bytes.split_at(bytes.len() - 8);
+        if checksum(payload) != u64::from_le_bytes(sum.try_into().expect("8 bytes")) {
+            return Err("checksum mismatch: the file is damaged or was cut short".into());
+        }
+        let mut r = Reader {
+            bytes: payload,
+            at: MAGIC.len(),
+        };
+        let version = r.u32("version")?;
+        if version != VERSION {
+            return Err(format!("version {version}, this build reads {VERSION}"));
+        }
+        let capacity = r.count(payload.len(), "capacity")?;
+        if capacity == 0 {
+            return Err("capacity 0".into());
+        }
+        let next = r.count(capacity - 1, "ring position")?;
+        let len = r.count(capacity, "length")?;
+        let added = r.u64("added")?;
+        let max_priority = r.f64("max priority")?;
+        let alpha = r.f64("alpha")?;
+        let n = r.count(capacity, "sequences")?;
+        let mut sequences = Vec::with_capacity(n);
+        for _ in 0..n {
+            let terminal = r.u8("terminal flag")? != 0;
+            let steps = r.count(payload.len(), "ticks")?;
+            let steps = (0..steps)
+                .map(|_| get_step(&mut r))
+                .collect::<Result<Vec<_>, _>>()?;
+            sequences.push(Arc::new(Sequence { steps, terminal }));
+        }
+        let mut replay = Self::new(capacity, alpha);
+        replay.next = next;
+        replay.len = len;
+        replay.added = added;
+        replay.max_priority = max_priority;
+        for slot in 0..capacity {
+            if r.u8("slot flag")? == 0 {
+                continue;
+            }
+            let at = r.at;
+            let seq = r.u64("sequence index")? as usize;
+            let t = r.u64("tick")? as usize;
+            let Some(sequence) = sequences.get(seq).cloned() else {
+                return Err(format!("slot {slot} at byte {at}: sequence {seq} of {n}"));
+            };
+            if t >= sequence.steps.len() {
+                return Err(format!(
+                    "slot {slot} at byte {at}: tick {t} past its sequence"
+                ));
+            }
+            let reward = r.f32("return")?;
+            let discount = r.f32("discount")?;
+            replay.tree.set(slot, r.f64("priority")?);
+            replay.slots[slot] = Some(Transition {
+                sequence,
+                t,
+                reward,
+                discount,
+            });
+        }
+        if r.at != payload.len() {
+            return Err(format!(
+                "{} unread bytes at byte {}",
+                payload.len() - r.at,
+                r.at
+            ));
+        }
+        Ok(replay)
+    }
+
+    /// Writes the buffer to `file` (through a temporary file and a rename).
+    pub fn save(&self, file: &Path) -> Result<(), ReplayFileError> {
+        panofleet_engine::io::write_bytes_atomic(file, &self.to_bytes()).map_err(|e| {
+            ReplayFileError {
+                file: file.to_path_buf(),
+                message: e.to_string(),
+            }
+        })
+    }
+
+    /// Reads a buffer written by [`Replay::save`].
+    pub fn load(file: &Path) -> Result<Self, ReplayFileError> {
+        let err = |message: String| ReplayFileError {
+            file: file.to_path_buf(),
+            message,
+        };
+        let bytes = std::fs::read(file).map_err(|e| err(e.to_string()))?;
+        Self::from_bytes(&bytes).map_err(err)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -300,6 +572,47 @@ mod tests {
             }
         }
         assert!(hits[0] > 2 * hits[1], "{hits:?}");
+    }
+
+    #[test]
+    fn a_saved_buffer_reads_back_bit_for_bit_and_damage_is_refused() {
+        let mut r = Replay::new(5, 0.6);
+        for k in 0..3 {
+            let mut steps: Vec<TeamStep> = (0..3).map(|i| step(-0.075 * i as f32)).collect();
+            steps[1].observations = vec![1, 0, 1, k];
+            steps[1].hidden = vec![0x3f80, 0xbf00];
+            steps[1].pairs = vec![(0, 1), (1, 0)];
+            steps[1].offsets = vec![(-3, 4)];
+            r.add_sequence(
+                Sequence {
+                    steps,
+                    terminal: k != 1,
+                },
+                2,
+                0.99,
+            );
+        }
+        r.update_priorities(&[0, 3], &[2.5, 0.1]);
+        let bytes = r.to_bytes();
+        let back = Replay::from_bytes(&bytes).unwrap();
+        assert_eq!(back.to_bytes(), bytes);
+        assert_eq!((back.len(), back.added()), (r.len(), r.added()));
+        let (mut a, mut b) = (stream(1, "t", 0), stream(1, "t", 0));
+        let (x, y) = (r.sample(4, 0.4, &mut a), back.sample(4, 0.4, &mut b));
+        assert_eq!(x.slots, y.slots);
+        assert_eq!(x.weights, y.weights);
+        assert_eq!(x.transitions[0].state(), y.transitions[0].state());
+        let cut = &bytes[..bytes.len() - 20];
+        assert!(Replay::from_bytes(cut).err().unwrap().contains("checksum"));
+        let mut flipped = bytes.clone();
+        flipped[40] ^= 0x10;
+        assert!(Replay::from_bytes(&flipped).is_err());
+        assert!(
+            Replay::from_bytes(b"hello")
+                .err()
+                .unwrap()
+                .contains("magic")
+        );
     }
 
     #[test]

@@ -7,14 +7,15 @@
 //! Reproducibility: the imitation stage is bit-identical for a config and seed (episodes are
 //! generated in parallel but collected in order; batches come from the stream
 //! (`seed`, `"train.sample"`, step)); a resumed run continues exactly because checkpoints are
-//! taken at round boundaries. The DQN stage is reproducible per actor episode (each episode's
-//! instance and exploration come from streams keyed by actor and episode number) but not as a
-//! whole: which episodes are in the buffer when the learner samples depends on thread timing.
+//! taken at round boundaries. The DQN stage runs in rounds too (every actor plays one episode
+//! with the weights of the round's start while the learner trains on the rounds before, a
+//! fixed number of steps per added transition), so it is the same for any thread timing and
+//! resumes exactly from a checkpoint that holds the replay buffer.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex, RwLock};
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use burn::tensor::Device;
@@ -60,6 +61,26 @@ pub enum TrainError {
     /// An episode could not be played.
     #[error(transparent)]
     Episode(#[from] crate::episodes::EpisodeError),
+    /// The checkpointed replay buffer.
+    #[error(transparent)]
+    Replay(#[from] crate::replay::ReplayFileError),
+}
+
+/// The DQN stage's replay buffer in a checkpoint.
+const REPLAY_FILE: &str = "replay.bin";
+/// The DQN stage's demonstrations in a checkpoint.
+const DEMOS_FILE: &str = "demos.bin";
+/// The weights the DQN round in flight at the checkpoint was dispatched with.
+const ACTOR_WEIGHTS: &str = "actor.safetensors";
+
+/// What a DQN-stage checkpoint holds beyond the learner.
+pub struct DqnCheckpoint<'a> {
+    /// The actors' replay.
+    pub replay: &'a Replay,
+    /// The demonstrations, when the stage has them.
+    pub demos: Option<&'a Replay>,
+    /// The weights the round in flight plays with.
+    pub published: &'a DccWeights,
 }
 
 fn io_err(file: &Path) -> impl Fn(std::io::Error) -> TrainError + '_ {
@@ -94,6 +115,15 @@ pub struct RunState {
     pub agreement: f64,
     /// Last loss.
     pub loss: f64,
+    /// DQN rounds taken into the replay.
+    #[serde(default)]
+    pub dqn_rounds: u64,
+    /// Solved flags of the last 100 actor episodes.
+    #[serde(default)]
+    pub solved_window: std::collections::VecDeque<bool>,
+    /// Learner step of the last checkpoint.
+    #[serde(default)]
+    pub checkpoint_step: u64,
 }
 
 /// The files of a run folder.
@@ -183,7 +213,8 @@ impl Trainer {
             }
             let weights = DccWeights::load(&ckpt.join("weights.safetensors"), config.fov)?;
             let target = DccWeights::load(&ckpt.join("target.safetensors"), config.fov)?;
-            let mut learner = Learner::new(&weights, config.learner.clone(), device);
+            let mut learner = Learner::new(&weights, config.learner.clone(), device)
+                .with_threads(config.learner_threads);
             learner.set_target(&target);
             learner.step = state.step;
             learner.load_optimizer(&ckpt.join("optimizer"))?;
@@ -194,7 +225,8 @@ impl Trainer {
                 Some(p) => DccWeights::load(p, config.fov)?,
                 None => DccWeights::random(config.fov, config.seed)?,
             };
-            let learner = Learner::new(&weights, config.learner.clone(), device);
+            let learner = Learner::new(&weights, config.learner.clone(), device)
+                .with_threads(config.learner_threads);
             panofleet_engine::io::write_bytes_atomic(
                 &files.log(),
                 format!("{LOG_HEADER}\n").as_bytes(),
@@ -212,6 +244,9 @@ impl Trainer {
                 eval_solved: 0.0,
                 agreement: 0.0,
                 loss: 0.0,
+                dqn_rounds: 0,
+                solved_window: Default::default(),
+                checkpoint_step: 0,
             };
             (learner, state)
         };
@@ -369,7 +404,7 @@ impl Trainer {
         self.state.episodes += (specs.len() + eval_specs.len()) as u64;
         let end = (self.state.step + im.refresh_every).min(im.steps);
         while self.state.step < end {
-            let stats = self.learn(&mut replay, Some((im.margin_weight, im.margin)));
+            let stats = self.learn(&mut replay, None, Some((im.margin_weight, im.margin)));
             self.state.agreement = stats.agreement as f64;
             self.log(1, &stats)?;
             progress.step(
@@ -382,92 +417,179 @@ impl Trainer {
             );
         }
         self.state.rounds += 1;
-        self.checkpoint()
+        self.checkpoint(None)
     }
 
-    fn learn(&mut self, replay: &mut Replay, margin: Option<(f32, f32)>) -> StepStats {
+    /// One learner step on a batch from `replay` and, when given, a `demo_fraction` share
+    /// from the demonstrations (which alone get the margin loss then); new priorities go back
+    /// to the buffer each sample came from.
+    fn learn(
+        &mut self,
+        replay: &mut Replay,
+        demos: Option<&mut Replay>,
+        margin: Option<(f32, f32)>,
+    ) -> StepStats {
+        let size = self.config.learner.batch_size;
+        let beta = self.config.learner.priority_beta;
+        let from_demos = demos.as_ref().map_or(0, |_| {
+            ((size as f64 * self.config.dqn.demo_fraction).round() as usize).min(size - 1)
+        });
         let mut rng = stream(self.config.seed, "train.sample", self.state.step);
-        let batch = replay.sample(
-            self.config.learner.batch_size,
-            self.config.learner.priority_beta,
-            &mut rng,
-        );
-        let (stats, errors) = self
-            .learner
-            .train_step(&batch.transitions, &batch.weights, margin);
-        replay.update_priorities(&batch.slots, &errors);
+        let mut batch = replay.sample(size - from_demos, beta, &mut rng);
+        let own = batch.transitions.len();
+        let mut expert = Vec::new();
+        let demo_batch = demos.as_ref().map(|d| {
+            let mut rng = stream(self.config.seed, "train.demo", self.state.step);
+            d.sample(from_demos, beta, &mut rng)
+        });
+        if let Some(d) = &demo_batch {
+            batch.transitions.extend(d.transitions.iter().cloned());
+            batch.weights.extend(&d.weights);
+            expert = (0..batch.transitions.len()).map(|i| i >= own).collect();
+        }
+        let (stats, errors) =
+            self.learner
+                .train_step(&batch.transitions, &batch.weights, margin, &expert);
+        replay.update_priorities(&batch.slots, &errors[..own]);
+        if let (Some(demos), Some(d)) = (demos, &demo_batch) {
+            demos.update_priorities(&d.slots, &errors[own..]);
+        }
         self.state.step = self.learner.step;
         self.state.samples += batch.transitions.len() as u64;
         self.state.loss = stats.loss as f64;
         stats
     }
 
-    /// The DQN stage with actor threads.
+    /// The DQN stage, in rounds. Every actor is a thread with its own ECS world; each round
+    /// every actor plays one curriculum episode (ε_i) with the weights published at the
+    /// round's start, while the learner trains on the rounds before. Episodes come back over a
+    /// crossbeam channel and enter the replay in actor order; the learner trains
+    /// `replay_ratio` steps per added transition. The run is therefore the same for any
+    /// thread timing, and a checkpoint (replay, published weights, curriculum, window) taken
+    /// between rounds resumes it exactly.
     fn dqn(&mut self, limit: u64, progress: &dyn Progress) -> Result<(), TrainError> {
         let cfg = self.config.clone();
         let dqn = &cfg.dqn;
-        let network: Arc<RwLock<Arc<DccNetwork>>> = Arc::new(RwLock::new(self.learner.runtime()));
-        let curriculum = Arc::new(Mutex::new(self.state.curriculum.clone()));
-        let stop = Arc::new(AtomicBool::new(false));
-        let (tx, rx) = channel::bounded::<Result<Episode, crate::episodes::EpisodeError>>(64);
-        let mut replay = Replay::new(dqn.buffer_capacity, cfg.learner.priority_alpha);
-        let start_episode = self.state.episodes;
-        let result = std::thread::scope(|s| -> Result<(), TrainError> {
-            for actor in 0..dqn.actors {
-                let (network, curriculum, stop, tx) = (
-                    network.clone(),
-                    curriculum.clone(),
-                    stop.clone(),
-                    tx.clone(),
-                );
-                let cfg = &cfg;
-                s.spawn(move || {
-                    let epsilon = cfg.dqn.epsilon(actor) as f32;
-                    let mut k = 0u64;
-                    while !stop.load(Ordering::Relaxed) {
-                        let id = (actor as u64) << 40 | (start_episode + k);
-                        k += 1;
-                        let spec = {
-                            let c = curriculum.lock().unwrap();
-                            draw_episode(&c, cfg.seed ^ 0xd9, id, cfg.fov, cfg.max_episode_steps)
-                        };
-                        let net = network.read().unwrap().clone();
-                        let ep = spec.and_then(|spec| {
-                            play_episode(
-                                &net,
-                                &spec,
-                                Driver::Network { epsilon },
-                                Recorded::AgentZero,
-                                cfg.learner.team_limit,
-                            )
-                        });
-                        if let Ok(ep) = &ep {
-                            curriculum.lock().unwrap().record(ep.setting, ep.solved);
-                        }
-                        if tx.send(ep).is_err() {
-                            break;
-                        }
-                    }
-                });
+        let ckpt = self.files.checkpoint();
+        let resumed = self.state.dqn_rounds > 0;
+        let (mut replay, mut published) = if resumed {
+            let file = ckpt.join(ACTOR_WEIGHTS);
+            (
+                Replay::load(&ckpt.join(REPLAY_FILE))?,
+                DccWeights::load(&file, cfg.fov)?,
+            )
+        } else {
+            (
+                Replay::new(dqn.buffer_capacity, cfg.learner.priority_alpha),
+                self.learner.weights(),
+            )
+        };
+        let mut demos = match (dqn.demonstrations, resumed) {
+            (0, _) => None,
+            (_, true) => Some(Replay::load(&ckpt.join(DEMOS_FILE))?),
+            (count, false) => Some(self.demonstrations(count, progress)?),
+        };
+        let demo_margin = demos
+            .is_some()
+            .then_some((cfg.imitation.margin_weight, cfg.imitation.margin));
+        let starts = dqn.learning_starts.max(cfg.learner.batch_size) as u64;
+        let stage_start = cfg.imitation.steps;
+        // Learner steps due once the replay holds what the rounds so far added.
+        let due = |replay: &Replay| -> u64 {
+            let added = replay.added();
+            if added < starts {
+                return stage_start;
             }
-            drop(tx);
+            stage_start + (dqn.replay_ratio * (added - starts) as f64).floor() as u64
+        };
+        struct Job {
+            round: u64,
+            spec: Result<EpisodeSpec, crate::episodes::EpisodeError>,
+            network: Arc<DccNetwork>,
+        }
+        type Played = (usize, Result<Episode, crate::episodes::EpisodeError>);
+        let (result_tx, result_rx) = channel::unbounded::<Played>();
+        std::thread::scope(|s| -> Result<(), TrainError> {
+            let jobs: Vec<channel::Sender<Job>> = (0..dqn.actors)
+                .map(|actor| {
+                    let (tx, rx) = channel::bounded::<Job>(1);
+                    let result_tx = result_tx.clone();
+                    let cfg = &cfg;
+                    s.spawn(move || {
+                        let epsilon = cfg.dqn.epsilon(actor) as f32;
+                        for job in rx {
+                            let _ = job.round;
+                            let ep = job.spec.and_then(|spec| {
+                                play_episode(
+                                    &job.network,
+                                    &spec,
+                                    Driver::Network { epsilon },
+                                    Recorded::AgentZero,
+                                    cfg.learner.team_limit,
+                                )
+                            });
+                            if result_tx.send((actor, ep)).is_err() {
+                                break;
+                            }
+                        }
+                    });
+                    tx
+                })
+                .collect();
+            drop(result_tx);
+            let dispatch = |round: u64, weights: &DccWeights, curriculum: &Curriculum| {
+                let network = Arc::new(DccNetwork::new(weights).expect("valid weights"));
+                for (actor, tx) in jobs.iter().enumerate() {
+                    let id = (actor as u64) << 40 | round;
+                    let spec = draw_episode(
+                        curriculum,
+                        cfg.seed ^ 0xd9,
+                        id,
+                        cfg.fov,
+                        cfg.max_episode_steps,
+                    );
+                    tx.send(Job {
+                        round,
+                        spec,
+                        network: network.clone(),
+                    })
+                    .expect("actor threads live until the stage ends");
+                }
+            };
+            dispatch(self.state.dqn_rounds, &published, &self.state.curriculum);
             let outcome = (|| -> Result<(), TrainError> {
-                let mut solved_window: std::collections::VecDeque<bool> = Default::default();
-                while self.state.step < limit {
-                    // Take in what the actors played.
-                    let mut wait = replay.len() < dqn.learning_starts.max(cfg.learner.batch_size);
-                    loop {
-                        let ep = if wait {
-                            rx.recv().ok()
-                        } else {
-                            rx.try_recv().ok()
-                        };
-                        let Some(ep) = ep else { break };
-                        let ep = ep?;
+                loop {
+                    let goal = due(&replay).min(limit);
+                    while self.state.step < goal {
+                        let stats = self.learn(&mut replay, demos.as_mut(), demo_margin);
+                        self.log(2, &stats)?;
+                        let (fa, fs) = self.state.curriculum.frontier();
+                        progress.step(
+                            self.state.step,
+                            self.total_steps(),
+                            &format!(
+                                "dqn round {} loss {:.3} solved {:.2} frontier {fa}x{fs}",
+                                self.state.dqn_rounds, stats.loss, self.state.eval_solved
+                            ),
+                        );
+                    }
+                    if self.state.step >= limit {
+                        return Ok(());
+                    }
+                    // Take in the round in flight, in actor order.
+                    let mut played: Vec<Option<Result<Episode, _>>> =
+                        (0..dqn.actors).map(|_| None).collect();
+                    for _ in 0..dqn.actors {
+                        let (actor, ep) = result_rx.recv().expect("actors answer every job");
+                        played[actor] = Some(ep);
+                    }
+                    for ep in played {
+                        let ep = ep.expect("one episode per actor")?;
                         self.state.episodes += 1;
-                        solved_window.push_back(ep.solved);
-                        if solved_window.len() > 100 {
-                            solved_window.pop_front();
+                        self.state.curriculum.record(ep.setting, ep.solved);
+                        self.state.solved_window.push_back(ep.solved);
+                        if self.state.solved_window.len() > 100 {
+                            self.state.solved_window.pop_front();
                         }
                         for steps in ep.steps {
                             self.state.transitions += steps.len() as u64;
@@ -480,51 +602,96 @@ impl Trainer {
                                 cfg.learner.gamma,
                             );
                         }
-                        wait = replay.len() < dqn.learning_starts.max(cfg.learner.batch_size);
-                        if dqn.max_replay_ratio > 0.0 {
-                            let done =
-                                (self.state.step - cfg.imitation.steps.min(self.state.step)) as f64;
-                            wait |= done > dqn.max_replay_ratio * replay.added() as f64;
-                        }
                     }
-                    if replay.len() < cfg.learner.batch_size {
-                        continue;
+                    let w = &self.state.solved_window;
+                    self.state.eval_solved =
+                        w.iter().filter(|&&s| s).count() as f64 / w.len().max(1) as f64;
+                    self.state.dqn_rounds += 1;
+                    let before = self.state.step;
+                    published = self.learner.weights();
+                    dispatch(self.state.dqn_rounds, &published, &self.state.curriculum);
+                    if replay.added() < starts {
+                        progress.step(
+                            before,
+                            self.total_steps(),
+                            &format!("dqn: filling the replay {}/{starts}", replay.added()),
+                        );
                     }
-                    let stats = self.learn(&mut replay, None);
-                    self.state.eval_solved = solved_window.iter().filter(|&&s| s).count() as f64
-                        / solved_window.len().max(1) as f64;
-                    self.state.curriculum = curriculum.lock().unwrap().clone();
-                    if self
-                        .state
-                        .step
-                        .is_multiple_of(dqn.actor_update_ticks.max(1))
+                    if self.state.step / cfg.checkpoint_every
+                        > self.state.checkpoint_step / cfg.checkpoint_every
                     {
-                        *network.write().unwrap() = self.learner.runtime();
-                    }
-                    self.log(2, &stats)?;
-                    let (fa, fs) = self.state.curriculum.frontier();
-                    progress.step(
-                        self.state.step,
-                        self.total_steps(),
-                        &format!(
-                            "dqn loss {:.3} solved {:.2} frontier {fa}x{fs}",
-                            stats.loss, self.state.eval_solved
-                        ),
-                    );
-                    if self.state.step.is_multiple_of(cfg.checkpoint_every) {
-                        self.checkpoint()?;
+                        self.checkpoint(Some(DqnCheckpoint {
+                            replay: &replay,
+                            demos: demos.as_ref(),
+                            published: &published,
+                        }))?;
                     }
                 }
-                Ok(())
             })();
-            stop.store(true, Ordering::Relaxed);
-            // Unblock actors waiting to send.
-            while rx.try_recv().is_ok() {}
-            drop(rx);
+            // Actors finish the episode in hand and stop once their job channels close.
+            drop(jobs);
             outcome
-        });
-        result?;
-        self.checkpoint()
+        })?;
+        self.checkpoint(Some(DqnCheckpoint {
+            replay: &replay,
+            demos: demos.as_ref(),
+            published: &published,
+        }))
+    }
+
+    /// DQfD's demonstrations for the DQN stage: `count` LaCAM episodes over the imitation range
+    /// with the current network's states and masks, every agent of every tick.
+    fn demonstrations(
+        &mut self,
+        count: usize,
+        progress: &dyn Progress,
+    ) -> Result<Replay, TrainError> {
+        let cfg = self.config.clone();
+        let curriculum = imitation_curriculum(&cfg);
+        let specs = (0..count as u64)
+            .map(|e| {
+                draw_episode(
+                    &curriculum,
+                    cfg.seed ^ 0xde30,
+                    e,
+                    cfg.fov,
+                    cfg.max_episode_steps,
+                )
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        progress.step(
+            self.state.step,
+            self.total_steps(),
+            &format!("dqn: {count} LaCAM demonstrations"),
+        );
+        let network = self.learner.runtime();
+        let played = self.play_all(
+            &network,
+            &specs,
+            Driver::Expert {
+                iterations: cfg.imitation.lacam_iterations,
+            },
+            Recorded::All,
+        )?;
+        self.state.episodes += played.len() as u64;
+        let total: usize = played
+            .iter()
+            .map(|e| e.steps.iter().map(Vec::len).sum::<usize>())
+            .sum();
+        let mut demos = Replay::new(total.max(1), cfg.learner.priority_alpha);
+        for ep in played {
+            for steps in ep.steps {
+                demos.add_sequence(
+                    Sequence {
+                        steps,
+                        terminal: ep.solved,
+                    },
+                    cfg.learner.n_steps,
+                    cfg.learner.gamma,
+                );
+            }
+        }
+        Ok(demos)
     }
 
     fn log(&mut self, stage: u8, s: &StepStats) -> Result<(), TrainError> {
@@ -561,9 +728,11 @@ impl Trainer {
         f.write_all(line.as_bytes()).map_err(io_err(&file))
     }
 
-    /// Writes weights, target, optimizer and state into `checkpoint.tmp/`, then swaps it in.
-    pub fn checkpoint(&mut self) -> Result<(), TrainError> {
+    /// Writes weights, target, optimizer and state — in the DQN stage also the replay and the
+    /// weights the round in flight plays with — into `checkpoint.tmp/`, then swaps it in.
+    pub fn checkpoint(&mut self, dqn: Option<DqnCheckpoint>) -> Result<(), TrainError> {
         self.state.wall_s = self.wall();
+        self.state.checkpoint_step = self.state.step;
         let dir = self.files.checkpoint();
         let tmp = self.files.dir.join("checkpoint.tmp");
         let old = self.files.dir.join("checkpoint.old");
@@ -576,6 +745,13 @@ impl Trainer {
             .target_weights()
             .save(&tmp.join("target.safetensors"))?;
         self.learner.save_optimizer(&tmp.join("optimizer"))?;
+        if let Some(dqn) = dqn {
+            dqn.replay.save(&tmp.join(REPLAY_FILE))?;
+            if let Some(demos) = dqn.demos {
+                demos.save(&tmp.join(DEMOS_FILE))?;
+            }
+            dqn.published.save(&tmp.join(ACTOR_WEIGHTS))?;
+        }
         let state = serde_json::to_string_pretty(&self.state).expect("state serialises");
         panofleet_engine::io::write_bytes_atomic(&tmp.join("state.json"), state.as_bytes())
             .map_err(io_err(&tmp))?;
@@ -728,6 +904,73 @@ mod tests {
         assert_eq!(record.samples, 16);
         let _ = std::fs::remove_dir_all(&a);
         let _ = std::fs::remove_dir_all(&b);
+    }
+
+    #[test]
+    fn a_resumed_dqn_run_with_burn_in_ends_exactly_as_an_uninterrupted_one() {
+        let mut c = tiny("x");
+        c.imitation.steps = 2;
+        c.dqn.steps = 8;
+        c.dqn.actors = 2;
+        c.dqn.replay_ratio = 0.1;
+        c.dqn.demonstrations = 2;
+        c.learner.burn_in = 3;
+        c.checkpoint_every = 1;
+        let a = dir("dqn-straight");
+        let mut t = Trainer::new(c.clone(), &a, None).unwrap();
+        t.run(&Silent).unwrap();
+        let straight_state = t.state().clone();
+        let straight = DccWeights::load(&a.join("weights.safetensors"), 3).unwrap();
+
+        let b = dir("dqn-resumed");
+        let mut t = Trainer::new(c.clone(), &b, None).unwrap();
+        t.run_to(5, &Silent).unwrap();
+        assert_eq!(t.state().step, 5);
+        assert!(t.state().dqn_rounds >= 1);
+        assert!(b.join("checkpoint").join(REPLAY_FILE).exists());
+        assert!(b.join("checkpoint").join(DEMOS_FILE).exists());
+        drop(t);
+        let mut t = Trainer::new(c, &b, None).unwrap();
+        assert_eq!(t.state().step, 5, "resumes from the checkpoint");
+        t.run(&Silent).unwrap();
+        let resumed = DccWeights::load(&b.join("weights.safetensors"), 3).unwrap();
+        assert_eq!(straight.tensors(), resumed.tensors());
+        let s = t.state();
+        assert_eq!(
+            (s.episodes, s.transitions, s.samples, s.dqn_rounds),
+            (
+                straight_state.episodes,
+                straight_state.transitions,
+                straight_state.samples,
+                straight_state.dqn_rounds
+            )
+        );
+        assert_eq!(s.curriculum, straight_state.curriculum);
+        assert_eq!(s.solved_window, straight_state.solved_window);
+        let _ = std::fs::remove_dir_all(&a);
+        let _ = std::fs::remove_dir_all(&b);
+    }
+
+    #[test]
+    fn a_damaged_replay_in_a_checkpoint_is_refused_with_the_file_named() {
+        let mut c = tiny("x");
+        c.imitation.steps = 0;
+        c.dqn.steps = 2;
+        let d = dir("dqn-damaged");
+        let mut t = Trainer::new(c.clone(), &d, None).unwrap();
+        t.run_to(1, &Silent).unwrap();
+        drop(t);
+        let file = d.join("checkpoint").join(REPLAY_FILE);
+        let mut bytes = std::fs::read(&file).unwrap();
+        bytes.truncate(bytes.len() / 2);
+        std::fs::write(&file, bytes).unwrap();
+        let mut t = Trainer::new(c, &d, None).unwrap();
+        let e = t.run(&Silent).unwrap_err().to_string();
+        assert!(
+            e.contains("replay.bin") && e.contains("delete the checkpoint"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]

@@ -113,6 +113,10 @@ pub struct ImitationConfig {
     pub max_size: u32,
     /// LaCAM's search iterations per instance.
     pub lacam_iterations: u64,
+    /// DAgger share of each round's episodes: the greedy network plays them and LaCAM,
+    /// planning again every tick from where the agents stand, labels every agent's action
+    /// (the rest are LaCAM's own episodes); 0 = pure behaviour cloning.
+    pub dagger: f64,
 }
 
 /// The DQN stage.
@@ -217,6 +221,7 @@ impl Default for ImitationConfig {
             max_agents: 20,
             max_size: 40,
             lacam_iterations: 20_000,
+            dagger: 0.0,
         }
     }
 }
@@ -402,6 +407,13 @@ impl TrainConfig {
                 "dqn.replay_ratio",
                 format!("{} is not a positive number", self.dqn.replay_ratio),
                 "use e.g. 0.25 learner steps per added transition",
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.imitation.dagger) {
+            return Err(err(
+                "imitation.dagger",
+                format!("{} is not a share in [0, 1]", self.imitation.dagger),
+                "use e.g. 0.5 (half of each round played by the network, labelled by LaCAM)",
             ));
         }
         if !(0.0..1.0).contains(&self.dqn.demo_fraction) {

@@ -43,6 +43,22 @@ pub enum Driver {
         /// LaCAM's search iterations.
         iterations: u64,
     },
+    /// DAgger (Ross et al. 2011): the greedy network plays, and every tick LaCAM plans again
+    /// from where the agents stand; its next step is each agent's expert label.
+    Dagger {
+        /// LaCAM's search iterations per plan.
+        iterations: u64,
+    },
+}
+
+/// LaCAM's first-solution settings for expert plans and labels.
+fn lacam_settings(iterations: u64) -> panofleet_lacam::LacamSettings {
+    panofleet_lacam::LacamSettings {
+        refine: false,
+        iterations,
+        lns_iterations: 0,
+        ..Default::default()
+    }
 }
 
 /// Which agents' views are recorded.
@@ -122,6 +138,8 @@ pub struct Recorder {
     pub last_actions: Vec<Option<Action>>,
     /// Request pairs, Q-values and greedy actions of the tick.
     pub buffers: DccBuffers,
+    /// DAgger: LaCAM's action for every agent this tick (empty otherwise).
+    pub labels: Vec<Action>,
 }
 
 /// The network in a training world. `decide` adds its ε-greedy choice in Decide; without it
@@ -130,6 +148,8 @@ pub struct RecorderPlugin {
     network: Arc<DccNetwork>,
     epsilon: f32,
     decide: bool,
+    /// DAgger labels from LaCAM with this many iterations per plan.
+    labels: Option<u64>,
 }
 
 impl Plugin for RecorderPlugin {
@@ -150,10 +170,32 @@ impl Plugin for RecorderPlugin {
             hidden: vec![0.0; n * HIDDEN],
             last_actions: vec![None; n],
             buffers: DccBuffers::default(),
+            labels: Vec::new(),
         });
         sim.add_systems(SimSystems::Talk, run_recorded_network);
-        if self.decide {
-            sim.add_systems(SimSystems::Decide, choose_recorded_actions);
+        match (self.decide, self.labels) {
+            (true, Some(iterations)) => {
+                // LaCAM writes its step first (replanning whenever the agents left its plan),
+                // the labels are kept, then the network's choice overwrites the actions.
+                sim.insert_resource(panofleet_lacam::LacamState::new(
+                    lacam_settings(iterations),
+                    seed,
+                ));
+                sim.insert_resource(panofleet_lacam::LacamReport::default());
+                sim.add_systems(
+                    SimSystems::Decide,
+                    (
+                        panofleet_lacam::follow_lacam_plan,
+                        keep_expert_labels,
+                        choose_recorded_actions,
+                    )
+                        .chain(),
+                );
+            }
+            (true, None) => {
+                sim.add_systems(SimSystems::Decide, choose_recorded_actions);
+            }
+            (false, _) => {}
         }
         Ok(())
     }
@@ -199,6 +241,12 @@ pub fn run_recorded_network(
     r.hidden.extend_from_slice(&r.buffers.hidden);
 }
 
+/// Decide (DAgger): LaCAM's actions of the tick become the expert labels.
+pub fn keep_expert_labels(actions: Res<Actions>, mut recorder: ResMut<Recorder>) {
+    recorder.labels.clear();
+    recorder.labels.extend_from_slice(&actions.0);
+}
+
 /// Decide: greedy, or with probability ε a uniformly random action.
 pub fn choose_recorded_actions(mut recorder: ResMut<Recorder>, mut actions: ResMut<Actions>) {
     let r = &mut *recorder;
@@ -218,6 +266,7 @@ pub fn choose_recorded_actions(mut recorder: ResMut<Recorder>, mut actions: ResM
 struct ActorPolicy {
     network: Arc<DccNetwork>,
     epsilon: f32,
+    labels: Option<u64>,
 }
 
 impl PolicyFactory for ActorPolicy {
@@ -238,6 +287,7 @@ impl PolicyFactory for ActorPolicy {
             network: self.network.clone(),
             epsilon: self.epsilon,
             decide: true,
+            labels: self.labels,
         }))
     }
 }
@@ -246,6 +296,7 @@ impl PolicyFactory for ActorPolicy {
 struct TrainingPolicies {
     network: Arc<DccNetwork>,
     epsilon: f32,
+    labels: Option<u64>,
 }
 
 impl Plugin for TrainingPolicies {
@@ -253,6 +304,7 @@ impl Plugin for TrainingPolicies {
         sim.register_policy(ActorPolicy {
             network: self.network.clone(),
             epsilon: self.epsilon,
+            labels: self.labels,
         });
         sim.register_policy(panofleet_lacam::LacamPolicy);
         Ok(())
@@ -272,7 +324,7 @@ pub fn play_episode(
     team_limit: usize,
 ) -> Result<Episode, EpisodeError> {
     let policy = match driver {
-        Driver::Network { .. } => PolicySpec::parse("DccActor()"),
+        Driver::Network { .. } | Driver::Dagger { .. } => PolicySpec::parse("DccActor()"),
         Driver::Expert { iterations } => PolicySpec::parse(&format!(
             "Lacam(refine: false, iterations: {iterations}, lns_iterations: 0)"
         )),
@@ -283,21 +335,24 @@ pub fn play_episode(
     scene.seed = spec.seed;
     scene.max_steps = spec.max_steps;
     scene.physics.enabled = false;
-    let epsilon = match driver {
-        Driver::Network { epsilon } => epsilon,
-        Driver::Expert { .. } => 0.0,
+    let (epsilon, labels) = match driver {
+        Driver::Network { epsilon } => (epsilon, None),
+        Driver::Expert { .. } => (0.0, None),
+        Driver::Dagger { iterations } => (0.0, Some(iterations)),
     };
     let mut builder = Sim::builder(scene)
         .add_plugins(panofleet_systems::CorePlugins)
         .add_plugin(TrainingPolicies {
             network: network.clone(),
             epsilon,
+            labels,
         });
     if matches!(driver, Driver::Expert { .. }) {
         builder = builder.add_plugin(RecorderPlugin {
             network: network.clone(),
             epsilon: 0.0,
             decide: false,
+            labels: None,
         });
     }
     let mut sim = builder
@@ -329,7 +384,7 @@ pub fn play_episode(
             rewards: &outcome.rewards,
         };
         for (k, &a) in who.iter().enumerate() {
-            steps[k].push(view.team(a, team_limit, None));
+            steps[k].push(view.team(a, team_limit, rec.labels.get(a).copied()));
         }
     }
     let state = sim.episode();
@@ -399,5 +454,59 @@ mod tests {
         assert_eq!(a.steps, b.steps);
         assert_eq!(a.steps.len(), 1);
         assert_eq!(a.steps[0].len(), a.ticks as usize);
+    }
+
+    #[test]
+    fn dagger_episodes_are_played_by_the_network_and_labelled_by_lacam_from_where_agents_stand() {
+        let mut c = Curriculum::new(CurriculumConfig::default());
+        c.open_all(6, 15);
+        let spec = draw_episode(&c, 11, 3, 3, 48).unwrap();
+        let net = network(3);
+        let dagger = play_episode(
+            &net,
+            &spec,
+            Driver::Dagger { iterations: 10_000 },
+            Recorded::All,
+            8,
+        )
+        .unwrap();
+        let greedy = play_episode(
+            &net,
+            &spec,
+            Driver::Network { epsilon: 0.0 },
+            Recorded::All,
+            8,
+        )
+        .unwrap();
+        // The network drives: the same moves as the plain greedy episode.
+        let taken = |e: &Episode| -> Vec<u8> {
+            e.steps
+                .iter()
+                .flat_map(|s| s.iter().map(|t| t.action))
+                .collect()
+        };
+        assert_eq!(taken(&dagger), taken(&greedy));
+        // LaCAM labels them, and a random network often disagrees with it.
+        let disagree = dagger
+            .steps
+            .iter()
+            .flatten()
+            .filter(|t| t.expert != t.action)
+            .count();
+        assert!(disagree > 0, "labels are LaCAM's, not the actions taken");
+        assert!(greedy.steps.iter().flatten().all(|t| t.expert == t.action));
+        // At the first tick LaCAM plans from the starts: its labels are the expert episode's
+        // first moves.
+        let expert = play_episode(
+            &net,
+            &spec,
+            Driver::Expert { iterations: 10_000 },
+            Recorded::All,
+            8,
+        )
+        .unwrap();
+        for (d, e) in dagger.steps.iter().zip(&expert.steps) {
+            assert_eq!(d[0].expert, e[0].action);
+        }
     }
 }

@@ -303,12 +303,13 @@ impl Trainer {
         Ok(())
     }
 
-    /// Plays `count` episodes of `specs` in parallel on the learner's threads, in order.
+    /// Plays `specs` in parallel on the learner's threads, episode i driven by `driver(i)`,
+    /// collected in order.
     fn play_all(
         &self,
         network: &Arc<DccNetwork>,
         specs: &[EpisodeSpec],
-        driver: Driver,
+        driver: impl Fn(usize) -> Driver + Sync,
         recorded: Recorded,
     ) -> Result<Vec<Episode>, TrainError> {
         let threads = self.config.learner_threads.max(1);
@@ -324,7 +325,7 @@ impl Trainer {
                         if i >= specs.len() {
                             break;
                         }
-                        let r = play_episode(network, &specs[i], driver, recorded, limit);
+                        let r = play_episode(network, &specs[i], driver(i), recorded, limit);
                         results.lock().unwrap()[i] = Some(r);
                     }
                 });
@@ -360,11 +361,18 @@ impl Trainer {
             self.total_steps(),
             &format!("round {round}: LaCAM episodes"),
         );
+        // The last `dagger` share of the round is played by the network with LaCAM's labels.
+        let cloned = specs.len() - (im.dagger * specs.len() as f64).round() as usize;
+        let iterations = im.lacam_iterations;
         let expert = self.play_all(
             &network,
             &specs,
-            Driver::Expert {
-                iterations: im.lacam_iterations,
+            |i| {
+                if i < cloned {
+                    Driver::Expert { iterations }
+                } else {
+                    Driver::Dagger { iterations }
+                }
             },
             Recorded::All,
         )?;
@@ -378,7 +386,7 @@ impl Trainer {
         let eval = self.play_all(
             &network,
             &eval_specs,
-            Driver::Network { epsilon: 0.0 },
+            |_| Driver::Network { epsilon: 0.0 },
             Recorded::AgentZero,
         )?;
         self.state.eval_solved =
@@ -503,7 +511,6 @@ impl Trainer {
             stage_start + (dqn.replay_ratio * (added - starts) as f64).floor() as u64
         };
         struct Job {
-            round: u64,
             spec: Result<EpisodeSpec, crate::episodes::EpisodeError>,
             network: Arc<DccNetwork>,
         }
@@ -518,7 +525,6 @@ impl Trainer {
                     s.spawn(move || {
                         let epsilon = cfg.dqn.epsilon(actor) as f32;
                         for job in rx {
-                            let _ = job.round;
                             let ep = job.spec.and_then(|spec| {
                                 play_episode(
                                     &job.network,
@@ -549,7 +555,6 @@ impl Trainer {
                         cfg.max_episode_steps,
                     );
                     tx.send(Job {
-                        round,
                         spec,
                         network: network.clone(),
                     })
@@ -665,12 +670,11 @@ impl Trainer {
             &format!("dqn: {count} LaCAM demonstrations"),
         );
         let network = self.learner.runtime();
+        let iterations = cfg.imitation.lacam_iterations;
         let played = self.play_all(
             &network,
             &specs,
-            Driver::Expert {
-                iterations: cfg.imitation.lacam_iterations,
-            },
+            |_| Driver::Expert { iterations },
             Recorded::All,
         )?;
         self.state.episodes += played.len() as u64;

@@ -201,16 +201,18 @@ impl Trainer {
                     message: format!("unreadable checkpoint state ({e})"),
                     fix: "delete the checkpoint folder to start afresh".into(),
                 })?;
-            if state.config != config {
+            if !extends(&state, &config) {
                 return Err(TrainError::Checkpoint {
                     file,
                     message: "the checkpoint was written with another config".into(),
                     fix: format!(
-                        "train into another `out` folder, or delete {} to start afresh",
+                        "train into another `out` folder, or delete {} to start afresh (only a stage's `steps` may grow on resume)",
                         ckpt.display()
                     ),
                 });
             }
+            let mut state = state;
+            state.config = config.clone();
             let weights = DccWeights::load(&ckpt.join("weights.safetensors"), config.fov)?;
             let target = DccWeights::load(&ckpt.join("target.safetensors"), config.fov)?;
             let mut learner = Learner::new(&weights, config.learner.clone(), device)
@@ -824,6 +826,24 @@ pub struct TrainingRecord {
     pub curriculum_frontier: (usize, u32),
 }
 
+/// Whether `config` may resume the run at `state`: the same config, or one whose stages are
+/// longer where the run has not yet left them — an imitation stage extended while the run is
+/// still in it (rounds are the same whatever the stage's length), or a longer DQN stage. The
+/// continued run is then the run that config would have made from the start.
+fn extends(state: &RunState, config: &TrainConfig) -> bool {
+    let old = &state.config;
+    let mut same = config.clone();
+    same.imitation.steps = old.imitation.steps;
+    same.dqn.steps = old.dqn.steps;
+    if same != *old {
+        return false;
+    }
+    let imitation_ok = config.imitation.steps == old.imitation.steps
+        || (config.imitation.steps > old.imitation.steps && state.step <= old.imitation.steps);
+    let dqn_ok = config.dqn.steps >= old.dqn.steps || state.step <= config.imitation.steps;
+    imitation_ok && dqn_ok
+}
+
 /// Drops log rows after `step` (a resumed run rewrites them).
 fn trim_log(file: &Path, step: u64) -> Result<(), TrainError> {
     let Ok(text) = std::fs::read_to_string(file) else {
@@ -951,6 +971,36 @@ mod tests {
         );
         assert_eq!(s.curriculum, straight_state.curriculum);
         assert_eq!(s.solved_window, straight_state.solved_window);
+        let _ = std::fs::remove_dir_all(&a);
+        let _ = std::fs::remove_dir_all(&b);
+    }
+
+    #[test]
+    fn an_imitation_stage_extended_on_resume_ends_as_the_longer_run_would() {
+        let mut c = tiny("x");
+        c.dqn.steps = 0;
+        let mut long = c.clone();
+        long.imitation.steps = 6;
+        let a = dir("long");
+        Trainer::new(long.clone(), &a, None)
+            .unwrap()
+            .run(&Silent)
+            .unwrap();
+        let b = dir("extended");
+        Trainer::new(c.clone(), &b, None)
+            .unwrap()
+            .run(&Silent)
+            .unwrap();
+        let mut t = Trainer::new(long.clone(), &b, None).expect("a longer stage resumes");
+        assert_eq!(t.state().step, 4);
+        t.run(&Silent).unwrap();
+        let x = DccWeights::load(&a.join("weights.safetensors"), 3).unwrap();
+        let y = DccWeights::load(&b.join("weights.safetensors"), 3).unwrap();
+        assert_eq!(x.tensors(), y.tensors());
+        // Shortening is not extending, and nor is any other change.
+        let mut other = long.clone();
+        other.learner.lr = 1.0;
+        assert!(Trainer::new(other, &b, None).is_err());
         let _ = std::fs::remove_dir_all(&a);
         let _ = std::fs::remove_dir_all(&b);
     }

@@ -51,13 +51,15 @@ pub enum Driver {
     },
 }
 
-/// LaCAM's first-solution settings for expert plans and labels.
-fn lacam_settings(iterations: u64) -> panofleet_lacam::LacamSettings {
-    panofleet_lacam::LacamSettings {
-        refine: false,
-        iterations,
-        lns_iterations: 0,
-        ..Default::default()
+/// LaCAM for expert plans and labels: first solutions, no refinement.
+fn lacam(iterations: u64) -> panofleet_lacam::LacamPlugin {
+    panofleet_lacam::LacamPlugin {
+        settings: panofleet_lacam::LacamSettings {
+            refine: false,
+            iterations,
+            lns_iterations: 0,
+            ..Default::default()
+        },
     }
 }
 
@@ -142,14 +144,12 @@ pub struct Recorder {
     pub labels: Vec<Action>,
 }
 
-/// The network in a training world. `decide` adds its ε-greedy choice in Decide; without it
-/// another policy (LaCAM) decides.
+/// The network in a training world, and whoever decides there: the network (ε-greedy), LaCAM
+/// (the network then only supplies hidden states and masks), or the network with LaCAM's
+/// labels (DAgger).
 pub struct RecorderPlugin {
     network: Arc<DccNetwork>,
-    epsilon: f32,
-    decide: bool,
-    /// DAgger labels from LaCAM with this many iterations per plan.
-    labels: Option<u64>,
+    driver: Driver,
 }
 
 impl Plugin for RecorderPlugin {
@@ -162,7 +162,10 @@ impl Plugin for RecorderPlugin {
         }
         sim.insert_resource(Recorder {
             network: self.network.clone(),
-            epsilon: self.epsilon,
+            epsilon: match self.driver {
+                Driver::Network { epsilon } => epsilon,
+                Driver::Expert { .. } | Driver::Dagger { .. } => 0.0,
+            },
             explore: (0..n)
                 .map(|i| stream(seed, "dcc.explore", i as u64))
                 .collect(),
@@ -173,29 +176,24 @@ impl Plugin for RecorderPlugin {
             labels: Vec::new(),
         });
         sim.add_systems(SimSystems::Talk, run_recorded_network);
-        match (self.decide, self.labels) {
-            (true, Some(iterations)) => {
-                // LaCAM writes its step first (replanning whenever the agents left its plan),
-                // the labels are kept, then the network's choice overwrites the actions.
-                sim.insert_resource(panofleet_lacam::LacamState::new(
-                    lacam_settings(iterations),
-                    seed,
-                ));
-                sim.insert_resource(panofleet_lacam::LacamReport::default());
-                sim.add_systems(
-                    SimSystems::Decide,
-                    (
-                        panofleet_lacam::follow_lacam_plan,
-                        keep_expert_labels,
-                        choose_recorded_actions,
-                    )
-                        .chain(),
-                );
-            }
-            (true, None) => {
+        match self.driver {
+            Driver::Network { .. } => {
                 sim.add_systems(SimSystems::Decide, choose_recorded_actions);
             }
-            (false, _) => {}
+            Driver::Expert { iterations } => {
+                lacam(iterations).build(sim)?;
+            }
+            Driver::Dagger { iterations } => {
+                // LaCAM writes its step first (replanning whenever the agents left its plan),
+                // the labels are kept, then the network's choice overwrites the actions.
+                lacam(iterations).build(sim)?;
+                sim.add_systems(
+                    SimSystems::Decide,
+                    (keep_expert_labels, choose_recorded_actions)
+                        .chain()
+                        .after(panofleet_lacam::follow_lacam_plan),
+                );
+            }
         }
         Ok(())
     }
@@ -262,20 +260,19 @@ pub fn choose_recorded_actions(mut recorder: ResMut<Recorder>, mut actions: ResM
     }
 }
 
-/// The scene policy of a DQN actor's world: the network itself.
-struct ActorPolicy {
+/// The scene policy of a training world: the network being trained, with its driver.
+struct TrainingPolicy {
     network: Arc<DccNetwork>,
-    epsilon: f32,
-    labels: Option<u64>,
+    driver: Driver,
 }
 
-impl PolicyFactory for ActorPolicy {
+impl PolicyFactory for TrainingPolicy {
     fn name(&self) -> &'static str {
-        "DccActor"
+        "DccTraining"
     }
 
     fn summary(&self) -> &'static str {
-        "the DCC network being trained, ε-greedy"
+        "the DCC network being trained; it, LaCAM or both (DAgger) decide"
     }
 
     fn needs_observations(&self) -> bool {
@@ -285,28 +282,20 @@ impl PolicyFactory for ActorPolicy {
     fn plugin(&self, _spec: &PolicySpec, _scene: &Scene) -> Result<Box<dyn Plugin>, SceneError> {
         Ok(Box::new(RecorderPlugin {
             network: self.network.clone(),
-            epsilon: self.epsilon,
-            decide: true,
-            labels: self.labels,
+            driver: self.driver,
         }))
     }
 }
 
-/// Registers the actor policy and LaCAM in a training world.
-struct TrainingPolicies {
-    network: Arc<DccNetwork>,
-    epsilon: f32,
-    labels: Option<u64>,
-}
+/// Registers [`TrainingPolicy`] in a training world.
+struct TrainingPolicies(Arc<DccNetwork>, Driver);
 
 impl Plugin for TrainingPolicies {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
-        sim.register_policy(ActorPolicy {
-            network: self.network.clone(),
-            epsilon: self.epsilon,
-            labels: self.labels,
+        sim.register_policy(TrainingPolicy {
+            network: self.0.clone(),
+            driver: self.1,
         });
-        sim.register_policy(panofleet_lacam::LacamPolicy);
         Ok(())
     }
 
@@ -323,38 +312,15 @@ pub fn play_episode(
     recorded: Recorded,
     team_limit: usize,
 ) -> Result<Episode, EpisodeError> {
-    let policy = match driver {
-        Driver::Network { .. } | Driver::Dagger { .. } => PolicySpec::parse("DccActor()"),
-        Driver::Expert { iterations } => PolicySpec::parse(&format!(
-            "Lacam(refine: false, iterations: {iterations}, lns_iterations: 0)"
-        )),
-    }
-    .expect("policy values parse");
+    let policy = PolicySpec::parse("DccTraining()").expect("policy values parse");
     let mut scene = Scene::from_instance("train", spec.instance.clone(), policy);
     scene.fov = spec.fov;
     scene.seed = spec.seed;
     scene.max_steps = spec.max_steps;
     scene.physics.enabled = false;
-    let (epsilon, labels) = match driver {
-        Driver::Network { epsilon } => (epsilon, None),
-        Driver::Expert { .. } => (0.0, None),
-        Driver::Dagger { iterations } => (0.0, Some(iterations)),
-    };
-    let mut builder = Sim::builder(scene)
+    let builder = Sim::builder(scene)
         .add_plugins(panofleet_systems::CorePlugins)
-        .add_plugin(TrainingPolicies {
-            network: network.clone(),
-            epsilon,
-            labels,
-        });
-    if matches!(driver, Driver::Expert { .. }) {
-        builder = builder.add_plugin(RecorderPlugin {
-            network: network.clone(),
-            epsilon: 0.0,
-            decide: false,
-            labels: None,
-        });
-    }
+        .add_plugin(TrainingPolicies(network.clone(), driver));
     let mut sim = builder
         .build()
         .map_err(|e| EpisodeError::Build(e.to_string()))?;

@@ -4,6 +4,7 @@
 //! importance-weighted MSE between Q(s_t, a_t) and R_t = Σ γ^k r_{t+k} + γ^n max_a Q̄(s_{t+n}, a),
 //! and optionally the large-margin loss max_a [Q(s, a) + l(a_E, a)] − Q(s, a_E).
 
+use std::borrow::Cow;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -153,6 +154,9 @@ pub fn burn_in(
     h
 }
 
+/// The trained states of a batch and their bootstrap states (see [`Learner::batch_states`]).
+pub type BatchStates<'t> = (Vec<Cow<'t, TeamStep>>, Vec<Option<Cow<'t, TeamStep>>>);
+
 /// `step` with member 0's incoming state replaced (stored as bf16, as every state is).
 fn with_member0(step: &TeamStep, h: &[f32]) -> TeamStep {
     let mut s = step.clone();
@@ -214,7 +218,7 @@ impl Learner {
 
     /// The n-step targets R_t of the transitions, bootstrapping from `next` (the states at
     /// t + n, `None` where the return does not bootstrap).
-    pub fn targets(&self, transitions: &[Transition], next: &[Option<TeamStep>]) -> Vec<f32> {
+    pub fn targets(&self, transitions: &[Transition], next: &[Option<Cow<TeamStep>>]) -> Vec<f32> {
         let mut buffers = DccBuffers::default();
         transitions
             .iter()
@@ -231,25 +235,27 @@ impl Learner {
 
     /// The trained state of each transition and its bootstrap state at t + n; with burn-in,
     /// member 0's incoming state in the first recomputed by the online network and in the
-    /// second by the target network (R2D2: both networks burn in), in parallel over samples.
-    pub fn batch_states(
-        &self,
-        transitions: &[Transition],
-    ) -> (Vec<TeamStep>, Vec<Option<TeamStep>>) {
+    /// second by the target network (R2D2: both networks burn in), in parallel over samples;
+    /// without burn-in, the stored states themselves.
+    pub fn batch_states<'t>(&self, transitions: &'t [Transition]) -> BatchStates<'t> {
         let n = self.config.n_steps;
         let ticks = self.config.burn_in;
         if ticks == 0 {
             return (
-                transitions.iter().map(|t| t.state().clone()).collect(),
                 transitions
                     .iter()
-                    .map(|t| t.next_state(n).cloned())
+                    .map(|t| Cow::Borrowed(t.state()))
+                    .collect(),
+                transitions
+                    .iter()
+                    .map(|t| t.next_state(n).map(Cow::Borrowed))
                     .collect(),
             );
         }
         let online = self.runtime();
         let target = &self.target;
-        let mut out: Vec<(TeamStep, Option<TeamStep>)> = Vec::with_capacity(transitions.len());
+        let mut out: Vec<(Cow<TeamStep>, Option<Cow<TeamStep>>)> =
+            Vec::with_capacity(transitions.len());
         let chunk = transitions.len().div_ceil(self.threads).max(1);
         std::thread::scope(|s| {
             let handles: Vec<_> = transitions
@@ -261,7 +267,7 @@ impl Learner {
                         part.iter()
                             .map(|tr| {
                                 let h = burn_in(online, &tr.sequence, tr.t, ticks, &mut buffers);
-                                let state = with_member0(tr.state(), &h);
+                                let state = Cow::Owned(with_member0(tr.state(), &h));
                                 let next = tr.next_state(n).map(|next| {
                                     let h = burn_in(
                                         target,
@@ -270,7 +276,7 @@ impl Learner {
                                         ticks,
                                         &mut buffers,
                                     );
-                                    with_member0(next, &h)
+                                    Cow::Owned(with_member0(next, &h))
                                 });
                                 (state, next)
                             })
@@ -299,7 +305,7 @@ impl Learner {
         let b = transitions.len();
         let (states, next) = self.batch_states(transitions);
         let targets = self.targets(transitions, &next);
-        let states: Vec<&TeamStep> = states.iter().collect();
+        let states: Vec<&TeamStep> = states.iter().map(|s| s.as_ref()).collect();
         let batch = TeamBatch::new(&states, self.model.fov(), &self.device);
         let q = self.model.forward_agent(&batch);
         let mut taken = vec![0f32; b * ACTIONS];
@@ -439,25 +445,45 @@ mod tests {
     use crate::curriculum::Curriculum;
     use crate::episodes::{Driver, Recorded, draw_episode, play_episode};
 
-    #[test]
-    fn burning_in_with_the_network_that_played_reproduces_the_stored_states() {
-        let weights = DccWeights::random(3, 4).unwrap();
+    /// Agent 0's sequence of one ε-greedy FOV 3 episode of a random network (weights from
+    /// `weights_seed`) on a curriculum instance of up to `agents` agents on 10×10.
+    fn agent_zero_sequence(
+        weights_seed: u64,
+        agents: usize,
+        (seed, id, max_steps): (u64, u64, u32),
+        epsilon: f32,
+        team_limit: usize,
+    ) -> (DccWeights, Arc<DccNetwork>, Arc<Sequence>) {
+        let weights = DccWeights::random(3, weights_seed).unwrap();
         let network = Arc::new(DccNetwork::new(&weights).unwrap());
         let mut c = Curriculum::new(CurriculumConfig::default());
-        c.open_all(4, 10);
-        let spec = draw_episode(&c, 2, 1, 3, 40).unwrap();
+        c.open_all(agents, 10);
+        let spec = draw_episode(&c, seed, id, 3, max_steps).unwrap();
         let ep = play_episode(
             &network,
             &spec,
-            Driver::Network { epsilon: 0.3 },
+            Driver::Network { epsilon },
             Recorded::AgentZero,
-            32,
+            team_limit,
         )
         .unwrap();
-        let seq = Sequence {
+        let seq = Arc::new(Sequence {
             steps: ep.steps.into_iter().next().unwrap(),
             terminal: ep.solved,
-        };
+        });
+        (weights, network, seq)
+    }
+
+    fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max)
+    }
+
+    #[test]
+    fn burning_in_with_the_network_that_played_reproduces_the_stored_states() {
+        let (_, network, seq) = agent_zero_sequence(4, 4, (2, 1, 40), 0.3, 32);
         assert!(seq.steps.len() > 12, "{} ticks", seq.steps.len());
         let t = seq.steps.len() - 1;
         let stored: Vec<f32> = seq.steps[t].hidden[..HIDDEN]
@@ -466,44 +492,20 @@ mod tests {
             .collect();
         let mut buffers = DccBuffers::default();
         let h = burn_in(&network, &seq, t, 10, &mut buffers);
-        let err = h
-            .iter()
-            .zip(&stored)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0f32, f32::max);
+        let err = max_abs_diff(&h, &stored);
         // Partners' states are stored as bf16 (8 significant bits): the only difference.
         assert!(err < 2e-2, "max |Δh| {err}");
         // Another network burns in to another state, and no burn-in is the stored state.
         let other = DccNetwork::new(&DccWeights::random(3, 5).unwrap()).unwrap();
         let g = burn_in(&other, &seq, t, 10, &mut buffers);
-        let diff = g
-            .iter()
-            .zip(&stored)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0f32, f32::max);
+        let diff = max_abs_diff(&g, &stored);
         assert!(diff > 0.1, "max |Δh| {diff}");
         assert_eq!(burn_in(&other, &seq, t, 0, &mut buffers), stored);
     }
 
     #[test]
     fn the_burnt_in_batch_is_the_same_for_any_thread_count() {
-        let weights = DccWeights::random(3, 6).unwrap();
-        let network = Arc::new(DccNetwork::new(&weights).unwrap());
-        let mut c = Curriculum::new(CurriculumConfig::default());
-        c.open_all(4, 10);
-        let spec = draw_episode(&c, 9, 0, 3, 30).unwrap();
-        let ep = play_episode(
-            &network,
-            &spec,
-            Driver::Network { epsilon: 0.5 },
-            Recorded::AgentZero,
-            8,
-        )
-        .unwrap();
-        let seq = Arc::new(Sequence {
-            steps: ep.steps.into_iter().next().unwrap(),
-            terminal: ep.solved,
-        });
+        let (weights, _, seq) = agent_zero_sequence(6, 4, (9, 0, 30), 0.5, 8);
         let transitions: Vec<Transition> = (0..seq.steps.len())
             .filter_map(|t| Transition::new(seq.clone(), t, 2, 0.99))
             .collect();
@@ -523,23 +525,7 @@ mod tests {
 
     #[test]
     fn the_margin_loss_applies_to_the_marked_samples_only() {
-        let weights = DccWeights::random(3, 8).unwrap();
-        let network = Arc::new(DccNetwork::new(&weights).unwrap());
-        let mut c = Curriculum::new(CurriculumConfig::default());
-        c.open_all(3, 10);
-        let spec = draw_episode(&c, 4, 2, 3, 20).unwrap();
-        let ep = play_episode(
-            &network,
-            &spec,
-            Driver::Network { epsilon: 0.5 },
-            Recorded::AgentZero,
-            8,
-        )
-        .unwrap();
-        let seq = Arc::new(Sequence {
-            steps: ep.steps.into_iter().next().unwrap(),
-            terminal: ep.solved,
-        });
+        let (weights, _, seq) = agent_zero_sequence(8, 3, (4, 2, 20), 0.5, 8);
         let tr: Vec<Transition> = (0..seq.steps.len())
             .filter_map(|t| Transition::new(seq.clone(), t, 2, 0.99))
             .take(6)

@@ -25,7 +25,7 @@ use panofleet_dcc::network::DccNetwork;
 use panofleet_engine::rng::stream;
 use serde::{Deserialize, Serialize};
 
-use crate::config::TrainConfig;
+use crate::config::{LearnerConfig, TrainConfig};
 use crate::curriculum::Curriculum;
 use crate::episodes::{Driver, Episode, EpisodeSpec, Recorded, draw_episode, play_episode};
 use crate::learner::{Learner, StepStats};
@@ -393,24 +393,8 @@ impl Trainer {
         )?;
         self.state.eval_solved =
             eval.iter().filter(|e| e.solved).count() as f64 / eval.len() as f64;
-        let total: usize = expert
-            .iter()
-            .map(|e| e.steps.iter().map(Vec::len).sum::<usize>())
-            .sum();
-        let mut replay = Replay::new(total.max(1), cfg.learner.priority_alpha);
-        for ep in expert {
-            for steps in ep.steps {
-                self.state.transitions += steps.len() as u64;
-                replay.add_sequence(
-                    Sequence {
-                        steps,
-                        terminal: ep.solved,
-                    },
-                    cfg.learner.n_steps,
-                    cfg.learner.gamma,
-                );
-            }
-        }
+        let (mut replay, added) = replay_of(expert, &cfg.learner);
+        self.state.transitions += added;
         self.state.episodes += (specs.len() + eval_specs.len()) as u64;
         let end = (self.state.step + im.refresh_every).min(im.steps);
         while self.state.step < end {
@@ -598,28 +582,17 @@ impl Trainer {
                         if self.state.solved_window.len() > 100 {
                             self.state.solved_window.pop_front();
                         }
-                        for steps in ep.steps {
-                            self.state.transitions += steps.len() as u64;
-                            replay.add_sequence(
-                                Sequence {
-                                    steps,
-                                    terminal: ep.solved,
-                                },
-                                cfg.learner.n_steps,
-                                cfg.learner.gamma,
-                            );
-                        }
+                        self.state.transitions += add_episode(&mut replay, ep, &cfg.learner);
                     }
                     let w = &self.state.solved_window;
                     self.state.eval_solved =
                         w.iter().filter(|&&s| s).count() as f64 / w.len().max(1) as f64;
                     self.state.dqn_rounds += 1;
-                    let before = self.state.step;
                     published = self.learner.weights();
                     dispatch(self.state.dqn_rounds, &published, &self.state.curriculum);
                     if replay.added() < starts {
                         progress.step(
-                            before,
+                            self.state.step,
                             self.total_steps(),
                             &format!("dqn: filling the replay {}/{starts}", replay.added()),
                         );
@@ -680,23 +653,8 @@ impl Trainer {
             Recorded::All,
         )?;
         self.state.episodes += played.len() as u64;
-        let total: usize = played
-            .iter()
-            .map(|e| e.steps.iter().map(Vec::len).sum::<usize>())
-            .sum();
-        let mut demos = Replay::new(total.max(1), cfg.learner.priority_alpha);
-        for ep in played {
-            for steps in ep.steps {
-                demos.add_sequence(
-                    Sequence {
-                        steps,
-                        terminal: ep.solved,
-                    },
-                    cfg.learner.n_steps,
-                    cfg.learner.gamma,
-                );
-            }
-        }
+        let (demos, added) = replay_of(played, &cfg.learner);
+        self.state.transitions += added;
         Ok(demos)
     }
 
@@ -824,6 +782,32 @@ pub struct TrainingRecord {
     pub curriculum_stage: usize,
     /// Largest open (agents, side).
     pub curriculum_frontier: (usize, u32),
+}
+
+/// Adds every recorded agent's ticks of `episode` to `replay`; returns the agent-ticks added.
+fn add_episode(replay: &mut Replay, episode: Episode, learner: &LearnerConfig) -> u64 {
+    let mut added = 0;
+    for steps in episode.steps {
+        added += steps.len() as u64;
+        let terminal = episode.solved;
+        replay.add_sequence(Sequence { steps, terminal }, learner.n_steps, learner.gamma);
+    }
+    added
+}
+
+/// A buffer sized to hold exactly `episodes` (an imitation round, the demonstrations), and
+/// the agent-ticks in it.
+fn replay_of(episodes: Vec<Episode>, learner: &LearnerConfig) -> (Replay, u64) {
+    let total: usize = episodes
+        .iter()
+        .map(|e| e.steps.iter().map(Vec::len).sum::<usize>())
+        .sum();
+    let mut replay = Replay::new(total.max(1), learner.priority_alpha);
+    let added = episodes
+        .into_iter()
+        .map(|ep| add_episode(&mut replay, ep, learner))
+        .sum();
+    (replay, added)
 }
 
 /// Whether `config` may resume the run at `state`: the same config, or one whose stages are

@@ -1,11 +1,12 @@
 //! Summary tables of a bench folder: one row per (policy, FOV, map, agents) as CSV and as
-//! Markdown, and the thesis's Table 2.2 (step time ratio by FOV) when FOVs were compared.
+//! Markdown, and the FOV study (the thesis's Table 2.2 and its FOV findings beside ours) when
+//! a policy ran at more than one FOV.
 
 use std::fmt::Write as _;
 use std::path::Path;
 
 use panofleet_engine::io::write_atomic;
-use panofleet_systems::metrics::{GroupSummary, step_time_ratios_by_fov};
+use panofleet_systems::metrics::{FovAverage, GroupSummary, STEP_TIME_FLOOR_US, fov_averages};
 
 use super::BenchError;
 
@@ -84,7 +85,7 @@ fn md_escape(s: &str) -> String {
     s.replace('|', "\\|")
 }
 
-/// The summary as Markdown: a table per map, then the step time ratio by FOV.
+/// The summary as Markdown: a table per map, then the FOV study ([`fov_study_markdown`]).
 pub fn summary_markdown(rows: &[GroupSummary], heading: &str) -> String {
     let mut out = format!("# {heading}\n\n");
     let episodes: usize = rows.iter().map(|r| r.episodes).sum();
@@ -137,26 +138,120 @@ pub fn summary_markdown(rows: &[GroupSummary], heading: &str) -> String {
         }
         out.push('\n');
     }
-    let ratios = step_time_ratios_by_fov(rows);
-    let compared = ratios.iter().any(|a| {
-        ratios
+    out.push_str(&fov_study_markdown(rows));
+    out
+}
+
+/// The thesis's Table 2.2 step time ratios t̄ (ratio to 3×3), by FOV.
+pub const THESIS_STEP_TIME_RATIO: [(u32, f64); 5] =
+    [(3, 1.0), (5, 1.34), (7, 1.95), (9, 2.27), (11, 3.69)];
+
+/// The thesis's FOV findings (§2.6), relative differences in percent: 7×7 against 9×9 in
+/// success and average steps, 3×3 against 9×9 in success and communications.
+pub const THESIS_7_VS_9_SUCCESS: f64 = 4.2;
+pub const THESIS_7_VS_9_STEPS: f64 = -3.0;
+pub const THESIS_3_VS_9_SUCCESS: f64 = -1.65;
+pub const THESIS_3_VS_9_PAIRS: f64 = -28.9;
+
+fn relative(a: f64, b: f64) -> String {
+    if b == 0.0 {
+        "–".into()
+    } else {
+        format!("{:+.1}%", 100.0 * (a - b) / b)
+    }
+}
+
+/// Per map and policy run at more than one FOV: the thesis's Table 2.2 (the rows averaged
+/// over the agent counts every FOV ran, with the thesis's t̄ beside ours) and the thesis's
+/// FOV findings set against ours. Empty when no policy ran at two FOVs.
+pub fn fov_study_markdown(rows: &[GroupSummary]) -> String {
+    let averages = fov_averages(rows);
+    let mut out = String::new();
+    let mut pairs: Vec<(&str, &str)> = averages
+        .iter()
+        .map(|a| (a.map.as_str(), a.policy.as_str()))
+        .collect();
+    pairs.dedup();
+    let mut heading = false;
+    for (map, policy) in pairs {
+        let fovs: Vec<&FovAverage> = averages
             .iter()
-            .any(|b| a.map == b.map && a.policy == b.policy && a.fov != b.fov)
-    });
-    if compared {
-        out.push_str("## Step time ratio by FOV (thesis Table 2.2)\n\n");
-        out.push_str("t̄ averaged over the agent counts.\n\n");
-        out.push_str("| map | policy | FOV | t̄ | agent counts |\n|---|---|---:|---:|---:|\n");
-        for t in &ratios {
+            .filter(|a| a.map == map && a.policy == policy)
+            .collect();
+        if fovs.len() < 2 {
+            continue;
+        }
+        if !heading {
+            out.push_str("## FOV study (thesis Table 2.2 and §2.6)\n\n");
+            out.push_str(
+                "Each FOV's rows averaged over the agent counts every FOV of the policy ran; \
+                 differences are relative (ours, then the thesis's in brackets).\n\n",
+            );
+            heading = true;
+        }
+        let _ = writeln!(
+            out,
+            "### {}, {} ({} agent counts)\n",
+            md_escape(map),
+            md_escape(policy),
+            fovs[0].agent_counts
+        );
+        out.push_str("| FOV | per-agent success r | all-agents success | avg steps | pairs | step time (µs) | t̄ | t̄ (thesis) | r' |\n");
+        out.push_str("|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+        for a in &fovs {
+            let thesis = THESIS_STEP_TIME_RATIO
+                .iter()
+                .find(|(l, _)| *l == a.fov)
+                .map_or("–".to_string(), |(_, t)| format!("{t}"));
             let _ = writeln!(
                 out,
-                "| {} | {} | {}×{} | {:.2} | {} |",
-                md_escape(&t.map),
-                md_escape(&t.policy),
-                t.fov,
-                t.fov,
-                t.mean_ratio,
-                t.agent_counts
+                "| {}×{} | {:.1}% | {:.1}% | {:.1} | {:.1} | {:.0} | {:.2} | {} | {:.3} |",
+                a.fov,
+                a.fov,
+                a.success_rate * 100.0,
+                a.solved_rate * 100.0,
+                a.mean_steps,
+                a.mean_comm_pairs,
+                a.mean_step_time_us,
+                a.mean_ratio,
+                thesis,
+                a.normalized_success_rate
+            );
+        }
+        out.push('\n');
+        let at = |l: u32| fovs.iter().find(|a| a.fov == l);
+        if let (Some(a7), Some(a9)) = (at(7), at(9)) {
+            let _ = writeln!(
+                out,
+                "- 7×7 vs 9×9: success {} ({THESIS_7_VS_9_SUCCESS:+}%), average steps {} ({THESIS_7_VS_9_STEPS:+}%).",
+                relative(a7.success_rate, a9.success_rate),
+                relative(a7.mean_steps, a9.mean_steps)
+            );
+        }
+        if let (Some(a3), Some(a9)) = (at(3), at(9)) {
+            let _ = writeln!(
+                out,
+                "- 3×3 vs 9×9: success {} ({THESIS_3_VS_9_SUCCESS:+}%), request-reply pairs {} ({THESIS_3_VS_9_PAIRS:+}%).",
+                relative(a3.success_rate, a9.success_rate),
+                relative(a3.mean_comm_pairs, a9.mean_comm_pairs)
+            );
+        }
+        if let Some(a3) = at(3) {
+            let ours: Vec<String> = fovs
+                .iter()
+                .map(|a| {
+                    format!(
+                        "{:.2}",
+                        a.mean_step_time_us / a3.mean_step_time_us.max(STEP_TIME_FLOOR_US)
+                    )
+                })
+                .collect();
+            let labels: Vec<String> = fovs.iter().map(|a| format!("{0}×{0}", a.fov)).collect();
+            let _ = writeln!(
+                out,
+                "- mean step time relative to 3×3, {}: {} (thesis Table 2.2: 1, 1.34, 1.95, 2.27, 3.69 for 3×3 … 11×11).",
+                labels.join(", "),
+                ours.join(", ")
             );
         }
         out.push('\n');

@@ -304,40 +304,87 @@ pub fn summarize_groups(records: &[EpisodeRecord]) -> Vec<GroupSummary> {
     rows
 }
 
-/// The thesis's Table 2.2: for each (policy, map, FOV), the step time ratio t̄ averaged over
-/// the agent counts.
+/// One row of the thesis's Table 2.2 for one (policy, map, FOV): the group means averaged
+/// over the agent counts, so that FOVs can be set side by side.
+///
+/// Only the agent counts that every FOV of the (policy, map) has are averaged (a sweep
+/// stopped half way, or a FOV run at fewer agent counts, would otherwise compare unlike
+/// crowds); `agent_counts` says how many.
 #[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct FovStepTimeRatio {
+pub struct FovAverage {
     /// Policy.
     pub policy: String,
     /// Map label.
     pub map: String,
     /// Observation window side l.
     pub fov: u32,
-    /// Mean of t̄ over the agent counts.
+    /// Mean per-agent success rate r.
+    pub success_rate: f64,
+    /// Mean all-agents success (solved) rate.
+    pub solved_rate: f64,
+    /// Mean of the average steps.
+    pub mean_steps: f64,
+    /// Mean request-reply pairs per episode.
+    pub mean_comm_pairs: f64,
+    /// Mean network step time, microseconds.
+    pub mean_step_time_us: f64,
+    /// Mean of t̄ over the agent counts (the thesis's Table 2.2 entry).
     pub mean_ratio: f64,
+    /// Mean of r' over the agent counts.
+    pub normalized_success_rate: f64,
     /// Agent counts averaged over.
     pub agent_counts: usize,
 }
 
-/// Averages the rows' t̄ over agent counts, per (policy, map, FOV), ordered by map, policy,
-/// FOV.
-pub fn step_time_ratios_by_fov(rows: &[GroupSummary]) -> Vec<FovStepTimeRatio> {
-    let mut by: BTreeMap<(String, String, u32), Vec<f64>> = BTreeMap::new();
+/// Averages the rows over the agent counts shared by every FOV of a (policy, map), per
+/// (policy, map, FOV); ordered by map, policy, FOV. A (policy, map) whose FOVs share no agent
+/// count gives no rows.
+pub fn fov_averages(rows: &[GroupSummary]) -> Vec<FovAverage> {
+    let mut by: BTreeMap<(String, String), BTreeMap<u32, Vec<&GroupSummary>>> = BTreeMap::new();
     for r in rows {
-        by.entry((r.map.clone(), r.policy.clone(), r.fov))
+        by.entry((r.map.clone(), r.policy.clone()))
             .or_default()
-            .push(r.step_time_ratio);
+            .entry(r.fov)
+            .or_default()
+            .push(r);
     }
-    by.into_iter()
-        .map(|((map, policy, fov), v)| FovStepTimeRatio {
-            policy,
-            map,
-            fov,
-            mean_ratio: v.iter().sum::<f64>() / v.len() as f64,
-            agent_counts: v.len(),
-        })
-        .collect()
+    let mut out = Vec::new();
+    for ((map, policy), fovs) in by {
+        let mut shared: Option<Vec<usize>> = None;
+        for group in fovs.values() {
+            let counts: Vec<usize> = group.iter().map(|r| r.agents).collect();
+            shared = Some(match shared {
+                None => counts,
+                Some(s) => s.into_iter().filter(|a| counts.contains(a)).collect(),
+            });
+        }
+        let shared = shared.unwrap_or_default();
+        if shared.is_empty() {
+            continue;
+        }
+        for (fov, group) in fovs {
+            let used: Vec<&GroupSummary> = group
+                .into_iter()
+                .filter(|r| shared.contains(&r.agents))
+                .collect();
+            let n = used.len() as f64;
+            let avg = |f: &dyn Fn(&GroupSummary) -> f64| used.iter().map(|r| f(r)).sum::<f64>() / n;
+            out.push(FovAverage {
+                policy: policy.clone(),
+                map: map.clone(),
+                fov,
+                success_rate: avg(&|r| r.success_rate),
+                solved_rate: avg(&|r| r.solved_rate),
+                mean_steps: avg(&|r| r.mean_steps),
+                mean_comm_pairs: avg(&|r| r.mean_comm_pairs),
+                mean_step_time_us: avg(&|r| r.mean_step_time_us),
+                mean_ratio: avg(&|r| r.step_time_ratio),
+                normalized_success_rate: avg(&|r| r.normalized_success_rate),
+                agent_counts: used.len(),
+            });
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -417,10 +464,34 @@ mod tests {
         assert!((b.normalized_success_rate - 0.4).abs() < 1e-12);
         assert!((get(3, 8).step_time_ratio - 2.0).abs() < 1e-12);
         assert_eq!(get(9, 8).step_time_ratio, 1.0);
-        let table = step_time_ratios_by_fov(&rows);
+        let table = fov_averages(&rows);
         let fov3 = table.iter().find(|t| t.fov == 3).unwrap();
         assert!((fov3.mean_ratio - 1.5).abs() < 1e-12);
         assert_eq!(fov3.agent_counts, 2);
+        assert!((fov3.success_rate - (0.75 + 1.0) / 2.0).abs() < 1e-12);
+        assert!((fov3.normalized_success_rate - (0.75 + 0.5) / 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn fov_averages_use_only_the_agent_counts_every_fov_has() {
+        // FOV 3 ran at 4 and 8 agents, FOV 9 only at 4 (a sweep stopped half way): the
+        // averages compare 4 agents alone.
+        let rows = summarize_groups(&[
+            record(3, 4, 0, 2, 100.0),
+            record(3, 8, 0, 8, 100.0),
+            record(9, 4, 0, 4, 300.0),
+        ]);
+        let table = fov_averages(&rows);
+        assert_eq!(table.len(), 2);
+        assert!(table.iter().all(|t| t.agent_counts == 1));
+        let fov3 = table.iter().find(|t| t.fov == 3).unwrap();
+        assert_eq!(fov3.success_rate, 0.5);
+        assert_eq!(fov3.solved_rate, 0.0);
+        let fov9 = table.iter().find(|t| t.fov == 9).unwrap();
+        assert!((fov9.mean_ratio - 3.0).abs() < 1e-12);
+        // No shared agent count: no rows.
+        let apart = summarize_groups(&[record(3, 4, 0, 4, 1.0), record(9, 8, 0, 8, 1.0)]);
+        assert!(fov_averages(&apart).is_empty());
     }
 
     #[test]

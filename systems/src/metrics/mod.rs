@@ -10,8 +10,8 @@ use panofleet_engine::prelude::*;
 use serde::Serialize;
 
 pub use comparison::{
-    EpisodeKey, EpisodeRecord, FovStepTimeRatio, GroupKey, GroupSummary, STEP_TIME_FLOOR_US,
-    step_time_ratios_by_fov, summarize_groups,
+    EpisodeKey, EpisodeRecord, FovAverage, GroupKey, GroupSummary, STEP_TIME_FLOOR_US,
+    fov_averages, summarize_groups,
 };
 pub use trajectory::{TrajectoryLog, TrajectoryStep};
 

@@ -173,7 +173,7 @@ fn hand_made(fov: u32, instance: u64, at_goal: usize, step_time_us: f64) -> Epis
 #[test]
 fn merged_summary_of_a_hand_made_set_has_the_normalised_success_rate() {
     // FOV 3: r = (1 + 0.5) / 2 = 0.75 at 100 µs (t̄ = 1); FOV 7: r = 1 at 300 µs (t̄ = 3,
-    // r' = 1/3); FOV 11: r = 0.25 at 200 µs (t̄ = 2, r' = 0.125).
+    // r' = 1/3); FOV 9: r = 0.25 at 200 µs (t̄ = 2, r' = 0.125).
     let dir = scratch("hand-made");
     std::fs::create_dir_all(&dir).unwrap();
     let settings = store::SweepSettings {
@@ -188,7 +188,7 @@ fn merged_summary_of_a_hand_made_set_has_the_normalised_success_rate() {
         hand_made(7, 0, 4, 300.0),
         hand_made(3, 0, 4, 80.0),
         hand_made(3, 1, 2, 120.0),
-        hand_made(11, 0, 1, 200.0),
+        hand_made(9, 0, 1, 200.0),
     ];
     store::write_episodes(&dir.join(store::EPISODES_FILE), &set).unwrap();
     let merged = scratch("hand-made-merged");
@@ -214,7 +214,7 @@ fn merged_summary_of_a_hand_made_set_has_the_normalised_success_rate() {
     let expect = [
         (3.0, 0.75, 1.0, 0.75),
         (7.0, 1.0, 3.0, 1.0 / 3.0),
-        (11.0, 0.25, 2.0, 0.125),
+        (9.0, 0.25, 2.0, 0.125),
     ];
     assert_eq!(rows.len(), 3);
     for (row, (fov, r, t, r_norm)) in rows.iter().zip(expect) {
@@ -224,7 +224,30 @@ fn merged_summary_of_a_hand_made_set_has_the_normalised_success_rate() {
         assert!((row[col("normalized_success_rate")] - r_norm).abs() < 1e-12);
     }
     let md = std::fs::read_to_string(merged.join(store::SUMMARY_MD_FILE)).unwrap();
-    assert!(md.contains("Step time ratio by FOV"), "{md}");
+    assert!(md.contains("FOV study (thesis Table 2.2"), "{md}");
+    // The FOV averages and the thesis's findings beside ours: 7×7 against 9×9 in success
+    // (1 against 0.25) and steps (120 against 256), 3×3 against 9×9 in success and pairs (30
+    // each), step times 100, 300, 200 µs.
+    assert!(
+        md.contains("| 3×3 | 75.0% | 50.0% | 188.0 | 30.0 | 100 | 1.00 | 1 | 0.750 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| 9×9 | 25.0% | 0.0% | 256.0 | 30.0 | 200 | 2.00 | 2.27 | 0.125 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("- 7×7 vs 9×9: success +300.0% (+4.2%), average steps -53.1% (-3%)."),
+        "{md}"
+    );
+    assert!(
+        md.contains("- 3×3 vs 9×9: success +200.0% (-1.65%), request-reply pairs +0.0% (-28.9%)."),
+        "{md}"
+    );
+    assert!(
+        md.contains("3×3, 7×7, 9×9: 1.00, 3.00, 2.00 (thesis"),
+        "{md}"
+    );
     // Plots against FOV (three FOVs) as PNG and SVG; one agent count, so none against agents.
     assert!(!report.plots.is_empty());
     assert!(
@@ -241,7 +264,7 @@ fn merged_summary_of_a_hand_made_set_has_the_normalised_success_rate() {
     let img = image::open(png).unwrap();
     assert!(img.width() > 400 && img.height() > 300);
     let svg = std::fs::read_to_string(png.with_extension("svg")).unwrap();
-    assert!(svg.contains("<svg") && svg.contains("11×11"));
+    assert!(svg.contains("<svg") && svg.contains("9×9"));
     std::fs::remove_dir_all(&dir).unwrap();
     std::fs::remove_dir_all(&merged).unwrap();
 }

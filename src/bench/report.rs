@@ -249,7 +249,7 @@ pub fn fov_study_markdown(rows: &[GroupSummary]) -> String {
             let labels: Vec<String> = fovs.iter().map(|a| format!("{0}×{0}", a.fov)).collect();
             let _ = writeln!(
                 out,
-                "- mean step time relative to 3×3, {}: {} (thesis Table 2.2: 1, 1.34, 1.95, 2.27, 3.69 for 3×3 … 11×11).",
+                "- mean step time relative to 3×3 ({}): {} (thesis Table 2.2, 3×3 … 11×11: 1, 1.34, 1.95, 2.27, 3.69).",
                 labels.join(", "),
                 ours.join(", ")
             );

@@ -245,7 +245,7 @@ fn merged_summary_of_a_hand_made_set_has_the_normalised_success_rate() {
         "{md}"
     );
     assert!(
-        md.contains("3×3, 7×7, 9×9: 1.00, 3.00, 2.00 (thesis"),
+        md.contains("(3×3, 7×7, 9×9): 1.00, 3.00, 2.00 (thesis"),
         "{md}"
     );
     // Plots against FOV (three FOVs) as PNG and SVG; one agent count, so none against agents.

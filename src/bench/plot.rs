@@ -17,9 +17,17 @@ use plotters::prelude::*;
 
 use super::BenchError;
 
-const WIDTH: u32 = 960;
-const HEIGHT: u32 = 540;
-const LEGEND_WIDTH: u32 = 250;
+/// Width of the plot area; the legend beside it is as wide as its longest label needs.
+const PLOT_WIDTH: u32 = 710;
+const MIN_HEIGHT: u32 = 540;
+const MIN_LEGEND_WIDTH: u32 = 250;
+/// Legend rows: the first at this y, one every `LEGEND_ROW` pixels.
+const LEGEND_TOP: u32 = 60;
+const LEGEND_ROW: u32 = 24;
+/// Where a legend label starts, and an upper bound on the advance of one character of the
+/// 14-px sans-serif legend font.
+const LEGEND_TEXT_X: u32 = 44;
+const LEGEND_CHAR_WIDTH: u32 = 8;
 const FONT: &str = "sans-serif";
 
 /// One plotted quantity.
@@ -117,13 +125,37 @@ fn ensure_font() -> Result<(), String> {
         .clone()
 }
 
+/// The picture's size: the legend wide enough for the longest series name and the picture
+/// tall enough for every legend row (a sweep with many policies has many lines).
+struct Canvas {
+    width: u32,
+    height: u32,
+}
+
+impl Canvas {
+    fn of(c: &Chart) -> Canvas {
+        let longest = c
+            .series
+            .iter()
+            .map(|(name, _)| name.chars().count() as u32)
+            .max()
+            .unwrap_or(0);
+        let legend = MIN_LEGEND_WIDTH.max(LEGEND_TEXT_X + LEGEND_CHAR_WIDTH * longest + 12);
+        let rows = LEGEND_TOP + LEGEND_ROW * c.series.len() as u32 + 12;
+        Canvas {
+            width: PLOT_WIDTH + legend,
+            height: MIN_HEIGHT.max(rows),
+        }
+    }
+}
+
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &Chart) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
-    let (plot, legend) = root.split_horizontally(WIDTH - LEGEND_WIDTH);
+    let (plot, legend) = root.split_horizontally(PLOT_WIDTH);
     let max = c
         .series
         .iter()
@@ -173,7 +205,7 @@ where
         chart
             .draw_series(data.iter().map(|p| Circle::new(*p, 4, color.filled())))
             .map_err(e)?;
-        let y = 60 + 24 * i as i32;
+        let y = (LEGEND_TOP + LEGEND_ROW * i as u32) as i32;
         legend
             .draw(&PathElement::new(
                 vec![(8, y), (36, y)],
@@ -184,7 +216,11 @@ where
             .draw(&Circle::new((22, y), 4, color.filled()))
             .map_err(e)?;
         legend
-            .draw(&Text::new(name.clone(), (44, y - 8), (FONT, 14)))
+            .draw(&Text::new(
+                name.clone(),
+                (LEGEND_TEXT_X as i32, y - 8),
+                (FONT, 14),
+            ))
             .map_err(e)?;
     }
     root.present().map_err(e)?;
@@ -198,20 +234,21 @@ fn render(c: &Chart, stem: &Path) -> Result<Vec<PathBuf>, BenchError> {
         path: path.to_path_buf(),
         message,
     };
-    let mut buffer = vec![0u8; (WIDTH * HEIGHT * 3) as usize];
+    let Canvas { width, height } = Canvas::of(c);
+    let mut buffer = vec![0u8; (width * height * 3) as usize];
     draw(
-        BitMapBackend::with_buffer(&mut buffer, (WIDTH, HEIGHT)).into_drawing_area(),
+        BitMapBackend::with_buffer(&mut buffer, (width, height)).into_drawing_area(),
         c,
     )
     .map_err(|m| plot_error(&png_path, m))?;
-    let image = image::RgbImage::from_raw(WIDTH, HEIGHT, buffer).expect("buffer size matches");
+    let image = image::RgbImage::from_raw(width, height, buffer).expect("buffer size matches");
     let mut png = Vec::new();
     image
         .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .map_err(|err| plot_error(&png_path, err.to_string()))?;
     let mut svg = String::new();
     draw(
-        SVGBackend::with_string(&mut svg, (WIDTH, HEIGHT)).into_drawing_area(),
+        SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area(),
         c,
     )
     .map_err(|m| plot_error(&svg_path, m))?;
@@ -353,4 +390,42 @@ pub fn write_plots(rows: &[GroupSummary], dir: &Path) -> Result<Vec<PathBuf>, Be
         }
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn chart(names: &[&str]) -> Chart {
+        Chart {
+            title: "t".into(),
+            x_axis: "x",
+            y_axis: "y",
+            categories: vec!["3×3".into()],
+            series: names
+                .iter()
+                .map(|n| (n.to_string(), vec![(0, 0.5)]))
+                .collect(),
+            unit_interval: true,
+        }
+    }
+
+    #[test]
+    fn the_legend_is_as_wide_and_tall_as_its_labels_need() {
+        let small = Canvas::of(&chart(&["Dcc(), 4 agents"]));
+        assert_eq!(
+            (small.width, small.height),
+            (PLOT_WIDTH + MIN_LEGEND_WIDTH, MIN_HEIGHT)
+        );
+        let long = "Dcc(communication: Broadcast), 16 agents";
+        let names: Vec<&str> = std::iter::repeat_n(long, 24).collect();
+        let big = Canvas::of(&chart(&names));
+        let label_end = LEGEND_TEXT_X + LEGEND_CHAR_WIDTH * long.chars().count() as u32;
+        assert!(big.width >= PLOT_WIDTH + label_end, "{}", big.width);
+        assert!(
+            big.height >= LEGEND_TOP + LEGEND_ROW * 23 + 12,
+            "{}",
+            big.height
+        );
+    }
 }

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use panofleet_engine::io::write_atomic;
-use panofleet_systems::metrics::{FovAverage, GroupSummary, STEP_TIME_FLOOR_US, fov_averages};
+use panofleet_systems::metrics::{FovAverage, GroupSummary, fov_averages};
 
 use super::BenchError;
 
@@ -146,12 +146,43 @@ pub fn summary_markdown(rows: &[GroupSummary], heading: &str) -> String {
 pub const THESIS_STEP_TIME_RATIO: [(u32, f64); 5] =
     [(3, 1.0), (5, 1.34), (7, 1.95), (9, 2.27), (11, 3.69)];
 
-/// The thesis's FOV findings (§2.6), relative differences in percent: 7×7 against 9×9 in
-/// success and average steps, 3×3 against 9×9 in success and communications.
-pub const THESIS_7_VS_9_SUCCESS: f64 = 4.2;
-pub const THESIS_7_VS_9_STEPS: f64 = -3.0;
-pub const THESIS_3_VS_9_SUCCESS: f64 = -1.65;
-pub const THESIS_3_VS_9_PAIRS: f64 = -28.9;
+/// One of the thesis's FOV findings (§2.6): `fov` against 9×9 in one quantity, as the
+/// relative difference in percent the thesis reports.
+struct ThesisFinding {
+    fov: u32,
+    quantity: &'static str,
+    value: fn(&FovAverage) -> f64,
+    thesis_percent: f64,
+}
+
+/// 7×7 against 9×9 in success and average steps, 3×3 against 9×9 in success and
+/// communications; one line per FOV, in this order.
+const THESIS_FINDINGS: [ThesisFinding; 4] = [
+    ThesisFinding {
+        fov: 7,
+        quantity: "success",
+        value: |a| a.success_rate,
+        thesis_percent: 4.2,
+    },
+    ThesisFinding {
+        fov: 7,
+        quantity: "average steps",
+        value: |a| a.mean_steps,
+        thesis_percent: -3.0,
+    },
+    ThesisFinding {
+        fov: 3,
+        quantity: "success",
+        value: |a| a.success_rate,
+        thesis_percent: -1.65,
+    },
+    ThesisFinding {
+        fov: 3,
+        quantity: "request-reply pairs",
+        value: |a| a.mean_comm_pairs,
+        thesis_percent: -28.9,
+    },
+];
 
 fn relative(a: f64, b: f64) -> String {
     if b == 0.0 {
@@ -220,39 +251,24 @@ pub fn fov_study_markdown(rows: &[GroupSummary]) -> String {
         }
         out.push('\n');
         let at = |l: u32| fovs.iter().find(|a| a.fov == l);
-        if let (Some(a7), Some(a9)) = (at(7), at(9)) {
-            let _ = writeln!(
-                out,
-                "- 7×7 vs 9×9: success {} ({THESIS_7_VS_9_SUCCESS:+}%), average steps {} ({THESIS_7_VS_9_STEPS:+}%).",
-                relative(a7.success_rate, a9.success_rate),
-                relative(a7.mean_steps, a9.mean_steps)
-            );
-        }
-        if let (Some(a3), Some(a9)) = (at(3), at(9)) {
-            let _ = writeln!(
-                out,
-                "- 3×3 vs 9×9: success {} ({THESIS_3_VS_9_SUCCESS:+}%), request-reply pairs {} ({THESIS_3_VS_9_PAIRS:+}%).",
-                relative(a3.success_rate, a9.success_rate),
-                relative(a3.mean_comm_pairs, a9.mean_comm_pairs)
-            );
-        }
-        if let Some(a3) = at(3) {
-            let ours: Vec<String> = fovs
-                .iter()
-                .map(|a| {
-                    format!(
-                        "{:.2}",
-                        a.mean_step_time_us / a3.mean_step_time_us.max(STEP_TIME_FLOOR_US)
-                    )
-                })
-                .collect();
-            let labels: Vec<String> = fovs.iter().map(|a| format!("{0}×{0}", a.fov)).collect();
-            let _ = writeln!(
-                out,
-                "- mean step time relative to 3×3 ({}): {} (thesis Table 2.2, 3×3 … 11×11: 1, 1.34, 1.95, 2.27, 3.69).",
-                labels.join(", "),
-                ours.join(", ")
-            );
+        if let Some(a9) = at(9) {
+            let mut lines: Vec<(u32, Vec<String>)> = Vec::new();
+            for f in &THESIS_FINDINGS {
+                let Some(a) = at(f.fov) else { continue };
+                let part = format!(
+                    "{} {} ({:+}%)",
+                    f.quantity,
+                    relative((f.value)(a), (f.value)(a9)),
+                    f.thesis_percent
+                );
+                match lines.last_mut() {
+                    Some((fov, parts)) if *fov == f.fov => parts.push(part),
+                    _ => lines.push((f.fov, vec![part])),
+                }
+            }
+            for (fov, parts) in lines {
+                let _ = writeln!(out, "- {fov}×{fov} vs 9×9: {}.", parts.join(", "));
+            }
         }
         out.push('\n');
     }

@@ -227,9 +227,13 @@ fn merged_summary_of_a_hand_made_set_has_the_normalised_success_rate() {
     assert!(md.contains("FOV study (thesis Table 2.2"), "{md}");
     // The FOV averages and the thesis's findings beside ours: 7×7 against 9×9 in success
     // (1 against 0.25) and steps (120 against 256), 3×3 against 9×9 in success and pairs (30
-    // each), step times 100, 300, 200 µs.
+    // each), step times 100, 300, 200 µs (t̄ 1, 3, 2 beside the thesis's 1, 1.95, 2.27).
     assert!(
         md.contains("| 3×3 | 75.0% | 50.0% | 188.0 | 30.0 | 100 | 1.00 | 1 | 0.750 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| 7×7 | 100.0% | 100.0% | 120.0 | 30.0 | 300 | 3.00 | 1.95 | 0.333 |"),
         "{md}"
     );
     assert!(
@@ -244,10 +248,8 @@ fn merged_summary_of_a_hand_made_set_has_the_normalised_success_rate() {
         md.contains("- 3×3 vs 9×9: success +200.0% (-1.65%), request-reply pairs +0.0% (-28.9%)."),
         "{md}"
     );
-    assert!(
-        md.contains("(3×3, 7×7, 9×9): 1.00, 3.00, 2.00 (thesis"),
-        "{md}"
-    );
+    // Step time ratios are the t̄ column, beside the thesis's, not a second statistic.
+    assert!(!md.contains("relative to 3×3"), "{md}");
     // Plots against FOV (three FOVs) as PNG and SVG; one agent count, so none against agents.
     assert!(!report.plots.is_empty());
     assert!(

@@ -44,17 +44,27 @@ pub struct BuiltinPolicies;
 
 impl Plugin for BuiltinPolicies {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
-        sim.register_policy(panofleet_greedy::GreedyPolicy);
-        sim.register_policy(panofleet_dcc::DccPolicy);
-        sim.register_policy(panofleet_random::RandomPolicy);
-        sim.register_policy(panofleet_pibt::PibtPolicy);
-        sim.register_policy(panofleet_lacam::LacamPolicy);
+        for factory in builtin_policies() {
+            sim.register_boxed_policy(factory);
+        }
         Ok(())
     }
 
     fn name(&self) -> &str {
         "BuiltinPolicies"
     }
+}
+
+/// The factories of the built-in policies (what [`BuiltinPolicies`] registers), for checking
+/// policies without a world (`panofleet bench`).
+pub fn builtin_policies() -> Vec<Box<dyn PolicyFactory>> {
+    vec![
+        Box::new(panofleet_greedy::GreedyPolicy),
+        Box::new(panofleet_dcc::DccPolicy),
+        Box::new(panofleet_random::RandomPolicy),
+        Box::new(panofleet_pibt::PibtPolicy),
+        Box::new(panofleet_lacam::LacamPolicy),
+    ]
 }
 
 /// Everything a scene needs: the core systems and every built-in policy.

@@ -20,17 +20,6 @@ pub struct GridPos(pub Cell);
 #[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Goal(pub Cell);
 
-/// Side length l of the agent's square field of view, in cells (odd).
-#[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Fov(pub u32);
-
-impl Fov {
-    /// The radius (l − 1) / 2.
-    pub fn radius(self) -> i32 {
-        (self.0 as i32 - 1) / 2
-    }
-}
-
 /// The action the agent took in the previous tick (`None` at episode start).
 #[derive(Component, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct LastAction(pub Option<Action>);
@@ -172,29 +161,4 @@ pub struct MountPose {
     pub offset: glam::Vec3,
     /// Yaw relative to the body heading, radians.
     pub yaw: f32,
-}
-
-/// Everything an agent entity starts with.
-#[derive(Bundle)]
-pub struct AgentBundle {
-    /// Stable index.
-    pub id: AgentId,
-    /// Start cell.
-    pub pos: GridPos,
-    /// Goal cell.
-    pub goal: Goal,
-    /// Field of view.
-    pub fov: Fov,
-    /// No action yet.
-    pub last_action: LastAction,
-    /// Zeroed statistics.
-    pub stats: EpisodeStats,
-    /// Body.
-    pub body: RobotBody,
-    /// Continuous pose at the start cell's centre.
-    pub pose: Pose,
-    /// At rest.
-    pub velocity: Velocity,
-    /// No motion yet.
-    pub motion: crate::motion::MotionSegment,
 }

@@ -5,6 +5,7 @@
 pub mod camera;
 pub mod components;
 pub mod distance;
+pub mod fov;
 pub mod grid;
 pub mod imu;
 pub mod io;
@@ -24,12 +25,14 @@ pub use glam;
 pub mod prelude {
     pub use crate::components::*;
     pub use crate::distance::{DistanceTable, DistanceTables, UNREACHABLE};
+    pub use crate::fov::{Fov, FovError, OBSERVATION_CHANNELS};
     pub use crate::grid::{Action, Cell, GridMap};
     pub use crate::resources::*;
     pub use crate::scene::{Instance, PolicySpec, Scene, SceneError};
     pub use crate::schedule::SimSystems;
     pub use crate::sim::{
-        AgentSnapshot, Plugin, PluginGroup, PolicyFactory, Sim, SimBuilder, SimError,
+        AgentBundle, AgentSnapshot, Plugin, PluginGroup, PolicyContext, PolicyFactory,
+        PolicyRefusal, Sim, SimBuilder, SimError,
     };
     pub use crate::sync::{GoalDistances, PolicyTiming};
 }

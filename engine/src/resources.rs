@@ -139,8 +139,8 @@ pub enum Boundary {
 /// Settings of the observation builder.
 #[derive(Resource, Clone, Copy, Debug, PartialEq)]
 pub struct ObservationConfig {
-    /// Window side l (odd).
-    pub fov: u32,
+    /// Window side l.
+    pub fov: crate::fov::Fov,
     /// Outside-map cells.
     pub boundary: Boundary,
     /// Whether observations are built each tick (policies that need them turn this on).

@@ -3,6 +3,7 @@
 //! tests (run N ticks or to the end, query agents and metrics, hash the world).
 
 use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleConfigs;
@@ -10,7 +11,9 @@ use bevy_ecs::system::ScheduleSystem;
 
 use crate::components::*;
 use crate::distance::DistanceTables;
+use crate::fov::Fov;
 use crate::grid::{Action, Cell};
+use crate::motion::MotionSegment;
 use crate::resources::*;
 use crate::scene::{Instance, ObstacleSpec, PolicySpec, Scene, SceneError};
 use crate::schedule::{PolicyClockSystems, SimSystems, tick_schedule};
@@ -54,6 +57,66 @@ pub trait PluginGroup {
     fn plugins(self) -> Vec<Box<dyn Plugin>>;
 }
 
+/// The facts of the world a policy is built for that its settings may be checked against
+/// before any world exists (so that `panofleet bench` checks every policy × FOV up front).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PolicyContext {
+    /// The scene's field of view.
+    pub fov: Fov,
+    /// The folder relative paths in the policy's settings start from (the scene file's).
+    pub base_dir: PathBuf,
+}
+
+impl PolicyContext {
+    /// The context of `scene`.
+    pub fn of(scene: &Scene) -> Self {
+        Self {
+            fov: scene.fov,
+            base_dir: scene.base_dir(),
+        }
+    }
+
+    /// A path from the settings, resolved relative to [`PolicyContext::base_dir`].
+    pub fn resolve_path(&self, p: &str) -> PathBuf {
+        let p = Path::new(p);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base_dir.join(p)
+        }
+    }
+}
+
+/// Why a policy refuses its settings: what is wrong and how to fix it. In a scene it becomes
+/// an error located at the `policy` field; in `panofleet bench`, an error of `--policy`.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{message}; {fix}")]
+pub struct PolicyRefusal {
+    /// What is wrong.
+    pub message: String,
+    /// How to fix it.
+    pub fix: String,
+}
+
+impl PolicyRefusal {
+    /// A refusal.
+    pub fn new(message: impl Into<String>, fix: impl Into<String>) -> Self {
+        Self {
+            message: message.into(),
+            fix: fix.into(),
+        }
+    }
+
+    /// Settings that do not parse as the policy's (`name` is the variant, `example` a
+    /// correct value).
+    pub fn bad_settings(name: &str, error: &ron::error::SpannedError, example: &str) -> Self {
+        Self::new(
+            format!("bad {name} settings: {}", error.code),
+            format!("write {example}"),
+        )
+    }
+}
+
 /// Turns the `policy:` entry of a scene into the plugin that runs that policy.
 pub trait PolicyFactory: Send + Sync + 'static {
     /// The variant name used in scene files, e.g. `Greedy` (matched case-insensitively, so
@@ -68,9 +131,19 @@ pub trait PolicyFactory: Send + Sync + 'static {
         false
     }
 
-    /// The plugin for these settings. Errors should point at the scene's `policy` field via
-    /// [`Scene::error`].
-    fn plugin(&self, spec: &PolicySpec, scene: &Scene) -> Result<Box<dyn Plugin>, SceneError>;
+    /// The plugin for these settings in a world with these facts, or why the settings cannot
+    /// work there.
+    fn plugin(
+        &self,
+        spec: &PolicySpec,
+        context: &PolicyContext,
+    ) -> Result<Box<dyn Plugin>, PolicyRefusal>;
+
+    /// Checks the settings against the facts without a world (by default: builds the plugin
+    /// and drops it).
+    fn validate(&self, spec: &PolicySpec, context: &PolicyContext) -> Result<(), PolicyRefusal> {
+        self.plugin(spec, context).map(drop)
+    }
 }
 
 /// Builds a [`Sim`] from a scene and plugins.
@@ -161,8 +234,13 @@ impl SimBuilder {
 
     /// Makes a policy available to scenes.
     pub fn register_policy(&mut self, factory: impl PolicyFactory) -> &mut Self {
+        self.register_boxed_policy(Box::new(factory))
+    }
+
+    /// Makes a boxed policy factory available to scenes.
+    pub fn register_boxed_policy(&mut self, factory: Box<dyn PolicyFactory>) -> &mut Self {
         self.policies
-            .insert(factory.name().to_ascii_lowercase(), Box::new(factory));
+            .insert(factory.name().to_ascii_lowercase(), factory);
         self
     }
 
@@ -234,7 +312,9 @@ impl SimBuilder {
         if factory.needs_observations() {
             self.enable_observations();
         }
-        let plugin = factory.plugin(&spec, &self.scene)?;
+        let plugin = factory
+            .plugin(&spec, &PolicyContext::of(&self.scene))
+            .map_err(|r| self.scene.error("policy", r.message, r.fix))?;
         self.build_plugin(plugin)?;
         self.schedule
             .initialize(&mut self.world)
@@ -369,7 +449,6 @@ impl SimBuilder {
                     id: AgentId(i as u32),
                     pos: GridPos(start),
                     goal: Goal(instance.agents.goals[i]),
-                    fov: Fov(scene.fov),
                     last_action: LastAction(None),
                     stats: EpisodeStats {
                         arrived_at: (start == instance.agents.goals[i]).then_some(0),
@@ -381,7 +460,7 @@ impl SimBuilder {
                         heading: 0.0,
                     },
                     velocity: Velocity::default(),
-                    motion: crate::motion::MotionSegment::rest(Pose {
+                    motion: MotionSegment::rest(Pose {
                         position: world_cfg.cell_center(start),
                         heading: 0.0,
                     }),
@@ -390,6 +469,29 @@ impl SimBuilder {
             .collect();
         w.spawn_batch(bundles);
     }
+}
+
+/// Everything an agent entity starts with.
+#[derive(Bundle)]
+pub struct AgentBundle {
+    /// Stable index.
+    pub id: AgentId,
+    /// Start cell.
+    pub pos: GridPos,
+    /// Goal cell.
+    pub goal: Goal,
+    /// No action yet.
+    pub last_action: LastAction,
+    /// Zeroed statistics.
+    pub stats: EpisodeStats,
+    /// Body.
+    pub body: RobotBody,
+    /// Continuous pose at the start cell's centre.
+    pub pose: Pose,
+    /// At rest.
+    pub velocity: Velocity,
+    /// No motion yet.
+    pub motion: MotionSegment,
 }
 
 /// One agent's state, as the test kit reports it.

@@ -3,7 +3,9 @@
 //! episode), resumable, splittable into shards, with per-episode records, summaries (r' of
 //! thesis eq. 2.6) and plots (thesis Figures 2.2–2.6, Table 2.2). See docs/benchmarking.md.
 
+mod merge;
 mod plot;
+mod policies;
 mod report;
 mod runner;
 pub mod spec;
@@ -14,9 +16,10 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use panofleet_engine::prelude::PolicySpec;
+use panofleet_engine::prelude::Fov;
 use panofleet_systems::metrics::{EpisodeKey, EpisodeRecord, GroupSummary, summarize_groups};
 
+pub use merge::{MergeReport, merge};
 pub use plot::write_plots;
 pub use report::{summary_csv, summary_markdown};
 pub use spec::Shard;
@@ -120,8 +123,8 @@ pub struct BenchConfig {
     pub suite: Suite,
     /// Policies as given (`greedy`, `Lacam(refine: true)`).
     pub policies: Vec<String>,
-    /// Fields of view (odd, ≥ 3).
-    pub fovs: Vec<u32>,
+    /// Fields of view.
+    pub fovs: Vec<Fov>,
     /// Agent counts (`None`: the suite's defaults).
     pub agents: Option<Vec<usize>>,
     /// Instance numbers (`None`: all the suite has; 0..500 for the random suite).
@@ -151,7 +154,7 @@ impl BenchConfig {
         Self {
             suite,
             policies: vec!["greedy".into()],
-            fovs: vec![9],
+            fovs: vec![Fov::DEFAULT],
             agents: None,
             instances: None,
             max_steps: None,
@@ -230,7 +233,7 @@ fn check_manifest(dir: &Path, settings: &SweepSettings) -> Result<(), BenchError
     Ok(())
 }
 
-fn describe_settings(s: &SweepSettings) -> String {
+pub(crate) fn describe_settings(s: &SweepSettings) -> String {
     format!(
         "suite {}, max steps {}, seed {}, physics {}{}",
         s.suite,
@@ -242,78 +245,7 @@ fn describe_settings(s: &SweepSettings) -> String {
     )
 }
 
-/// Canonical policies: each is built on `probe` (an instance with the fewest agents) at every
-/// FOV of the sweep, to check that it exists and accepts its settings there (a DCC policy
-/// finds weights for each FOV), and renamed as registered (`greedy` → `Greedy()`).
-fn resolve_policies(
-    config: &BenchConfig,
-    probe: &Arc<suite::Task>,
-) -> Result<Vec<PolicySpec>, BenchError> {
-    let mut out: Vec<PolicySpec> = Vec::new();
-    for text in &config.policies {
-        let spec = spec::policy_spec(text)?;
-        let mut canonical = None;
-        for &fov in &config.fovs {
-            let ep = Episode {
-                key: EpisodeKey {
-                    map: probe.map.clone(),
-                    agents: probe.agents,
-                    policy: spec.ron.clone(),
-                    fov,
-                    instance: probe.instance,
-                },
-                task: probe.clone(),
-                policy: spec.clone(),
-                seed: config.seed,
-                max_steps: config.max_steps,
-                physics: config.physics,
-            };
-            let (sim, _) = ep.build().map_err(|e| probe_error(e, text, fov))?;
-            canonical = Some(spec::canonical_policy(&spec, sim.policy_name()));
-        }
-        let canonical = canonical.expect("at least one FOV");
-        if !out.contains(&canonical) {
-            out.push(canonical);
-        }
-    }
-    Ok(out)
-}
-
-/// A failed probe build as an argument error of `--policy` or `--fov`.
-fn probe_error(e: BenchError, policy: &str, fov: u32) -> BenchError {
-    use panofleet_engine::prelude::{SceneError, SimError};
-    let BenchError::Episode { source, .. } = e else {
-        return e;
-    };
-    let (flag, message, fix) = match *source {
-        SimError::Scene(SceneError::Invalid {
-            field,
-            message,
-            fix,
-            ..
-        }) => match field.as_str() {
-            "fov" => ("--fov", message, fix),
-            "policy" => ("--policy", format!("{policy} at FOV {fov}: {message}"), fix),
-            _ => (
-                "--policy",
-                format!("{policy} at FOV {fov}: field `{field}`: {message}"),
-                fix,
-            ),
-        },
-        other => (
-            "--policy",
-            format!("{policy} at FOV {fov}: {other}"),
-            "name a registered policy with settings it accepts".to_string(),
-        ),
-    };
-    BenchError::Argument {
-        flag: flag.into(),
-        message,
-        fix,
-    }
-}
-
-fn rewrite_outputs(
+pub(crate) fn rewrite_outputs(
     dir: &Path,
     records: &mut [EpisodeRecord],
     plots: bool,
@@ -370,14 +302,15 @@ pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
     .into_iter()
     .map(Arc::new)
     .collect();
-    let Some(probe) = tasks.iter().min_by_key(|t| t.agents) else {
+    if tasks.is_empty() {
         return Err(BenchError::Argument {
             flag: "--instances".into(),
             message: "the sweep selects no instance".into(),
             fix: "select at least one instance".into(),
         });
-    };
-    let policies = resolve_policies(config, probe)?;
+    }
+    policies::check_fovs(&config.fovs, &tasks)?;
+    let policies = policies::resolve_policies(&config.policies, &config.fovs)?;
     let mut episodes: Vec<Episode> = Vec::new();
     for task in &tasks {
         for policy in &policies {
@@ -387,9 +320,10 @@ pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
                         map: task.map.clone(),
                         agents: task.agents,
                         policy: policy.ron.clone(),
-                        fov,
+                        fov: fov.side(),
                         instance: task.instance,
                     },
+                    fov,
                     task: task.clone(),
                     policy: policy.clone(),
                     seed: config.seed,
@@ -465,103 +399,6 @@ pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
         torn_bytes: loaded.torn_bytes,
         elapsed,
         jobs: jobs.min(pending.len().max(1)),
-        summary,
-        plots,
-    })
-}
-
-/// What a merge did.
-#[derive(Clone, Debug)]
-pub struct MergeReport {
-    /// Records in the merged folder.
-    pub records: usize,
-    /// Records dropped because an earlier folder held the same episode.
-    pub duplicates: usize,
-    /// Duplicates whose outcome differed from the kept record (a sign of changed code).
-    pub conflicts: usize,
-    /// Torn last lines skipped in the inputs.
-    pub torn_lines: usize,
-    /// Summary rows written.
-    pub summary: Vec<GroupSummary>,
-    /// Plot files written.
-    pub plots: Vec<PathBuf>,
-}
-
-/// Joins the bench folders `inputs` (e.g. the shards of a job array) into `out`: the records
-/// of all (and of `out` itself if it already holds results of the same sweep), one per
-/// episode, in canonical order, with the summaries and plots regenerated.
-pub fn merge(out: &Path, inputs: &[PathBuf], plots: bool) -> Result<MergeReport, BenchError> {
-    if inputs.is_empty() {
-        return Err(BenchError::Argument {
-            flag: "merge".into(),
-            message: "no input folder given".into(),
-            fix: "name the shard folders, e.g. panofleet merge --out all out/shard-*".into(),
-        });
-    }
-    let mut settings: Option<(PathBuf, SweepSettings)> = None;
-    let mut records: Vec<EpisodeRecord> = Vec::new();
-    let mut index: std::collections::HashMap<EpisodeKey, usize> = Default::default();
-    let (mut duplicates, mut conflicts, mut torn_lines) = (0, 0, 0);
-    let mut folders: Vec<PathBuf> = Vec::new();
-    if store::read_manifest(out)?.is_some() {
-        folders.push(out.to_path_buf());
-    }
-    folders.extend(inputs.iter().cloned());
-    for dir in &folders {
-        let manifest = store::read_manifest(dir)?.ok_or_else(|| BenchError::Data {
-            path: dir.clone(),
-            message: format!(
-                "not a bench output folder (it has no {})",
-                store::MANIFEST_FILE
-            ),
-            fix: "name folders written by panofleet bench --out".into(),
-        })?;
-        match &settings {
-            None => settings = Some((dir.clone(), manifest.settings)),
-            Some((first, s)) if *s != manifest.settings => {
-                return Err(BenchError::Data {
-                    path: dir.clone(),
-                    message: format!(
-                        "its sweep has other settings ({}) than {} ({})",
-                        describe_settings(&manifest.settings),
-                        first.display(),
-                        describe_settings(s)
-                    ),
-                    fix: "merge only shards of one sweep".into(),
-                });
-            }
-            Some(_) => {}
-        }
-        let loaded = store::read_episodes(&dir.join(store::EPISODES_FILE), false)?;
-        torn_lines += usize::from(loaded.torn_bytes > 0);
-        duplicates += loaded.duplicates;
-        for r in loaded.records {
-            match index.get(&r.key()) {
-                Some(&i) => {
-                    duplicates += 1;
-                    if !records[i].same_outcome(&r) {
-                        conflicts += 1;
-                    }
-                }
-                None => {
-                    index.insert(r.key(), records.len());
-                    records.push(r);
-                }
-            }
-        }
-    }
-    let (_, settings) = settings.expect("at least one folder");
-    std::fs::create_dir_all(out).map_err(|source| BenchError::Write {
-        path: out.to_path_buf(),
-        source,
-    })?;
-    store::write_manifest(out, &Manifest::new(settings, None))?;
-    let (summary, plots) = rewrite_outputs(out, &mut records, plots)?;
-    Ok(MergeReport {
-        records: records.len(),
-        duplicates,
-        conflicts,
-        torn_lines,
         summary,
         plots,
     })

@@ -19,6 +19,7 @@ use crate::DefaultPlugins;
 #[derive(Clone, Debug)]
 pub(crate) struct Episode {
     pub key: EpisodeKey,
+    pub fov: Fov,
     pub task: std::sync::Arc<Task>,
     pub policy: PolicySpec,
     pub seed: u64,
@@ -45,7 +46,7 @@ impl Episode {
         let starts = instance.agents.starts.clone();
         let mut scene = Scene::from_instance(self.key.map.clone(), instance, self.policy.clone());
         scene.seed = self.seed;
-        scene.fov = self.key.fov;
+        scene.fov = self.fov;
         scene.max_steps = self.max_steps.unwrap_or(self.task.default_max_steps);
         scene.physics.enabled = self.physics;
         Ok((scene, starts))

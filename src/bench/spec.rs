@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use panofleet_engine::prelude::PolicySpec;
+use panofleet_engine::prelude::{Fov, PolicySpec};
 
 use super::BenchError;
 
@@ -49,18 +49,26 @@ pub fn parse_counts(flag: &str, text: &str, example: &str) -> Result<Vec<u64>, B
 }
 
 /// Field-of-view sides: odd numbers ≥ 3 (`3,5,7,9,11`).
-pub fn parse_fovs(text: &str) -> Result<Vec<u32>, BenchError> {
-    let v = parse_counts("--fov", text, "3,5,7,9,11")?;
-    for &f in &v {
-        if f < 3 || f % 2 == 0 || f > 255 {
-            return Err(usage(
-                "--fov",
-                format!("{f} is not a valid field of view"),
-                "the window side must be odd and at least 3, e.g. --fov 3,5,7,9,11",
-            ));
-        }
-    }
-    Ok(v.into_iter().map(|f| f as u32).collect())
+pub fn parse_fovs(text: &str) -> Result<Vec<Fov>, BenchError> {
+    parse_counts("--fov", text, "3,5,7,9,11")?
+        .into_iter()
+        .map(|f| {
+            let side = u32::try_from(f).map_err(|_| {
+                usage(
+                    "--fov",
+                    format!("{f} cells is not a window side"),
+                    "use e.g. --fov 3,5,7,9,11",
+                )
+            })?;
+            Fov::new(side).map_err(|e| {
+                usage(
+                    "--fov",
+                    e.to_string(),
+                    format!("{}, e.g. --fov 3,5,7,9,11", e.fix()),
+                )
+            })
+        })
+        .collect()
 }
 
 /// Instance numbers: `N` (the first N: 0..N), `A..B` (half-open), `A..=B` (inclusive), or

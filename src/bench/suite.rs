@@ -95,6 +95,14 @@ pub(crate) enum Source {
 }
 
 impl Task {
+    /// The map's rows and columns (without loading the instance).
+    pub fn map_size(&self) -> (u32, u32) {
+        match &self.source {
+            Source::TestSet { size, .. } | Source::Random { size, .. } => (*size, *size),
+            Source::MovingAi { map, .. } => (map.height(), map.width()),
+        }
+    }
+
     /// Loads (or generates) the instance.
     pub fn load(&self) -> Result<Instance, BenchError> {
         match &self.source {

@@ -83,7 +83,11 @@ impl PolicyFactory for ScriptedPolicy {
     fn needs_observations(&self) -> bool {
         true
     }
-    fn plugin(&self, _spec: &PolicySpec, _scene: &Scene) -> Result<Box<dyn Plugin>, SceneError> {
+    fn plugin(
+        &self,
+        _spec: &PolicySpec,
+        _context: &PolicyContext,
+    ) -> Result<Box<dyn Plugin>, PolicyRefusal> {
         Ok(Box::new(ScriptedPlugin))
     }
 }
@@ -126,7 +130,7 @@ pub fn actions(v: &serde_json::Value) -> Vec<Action> {
 }
 
 /// A scene for a golden trace: its map, starts, goals and reward table, the scripted policy.
-pub fn scene_for_trace(trace: &serde_json::Value, fov: u32, boundary: Boundary) -> Scene {
+pub fn scene_for_trace(trace: &serde_json::Value, fov: Fov, boundary: Boundary) -> Scene {
     let rows: Vec<String> = trace["map"]
         .as_array()
         .unwrap()

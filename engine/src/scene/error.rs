@@ -59,6 +59,32 @@ pub fn display_file(path: Option<&Path>) -> String {
     )
 }
 
+/// Separates the message from the fix in the text of an error raised while a scene value is
+/// read (serde's custom errors carry one string).
+const FIX_SEPARATOR: char = '\u{1f}';
+
+/// The text of an error a value's `Deserialize` raises: what is wrong and how to fix it; a
+/// scene that fails this way gets both in its located error.
+pub fn field_error(message: impl std::fmt::Display, fix: &str) -> String {
+    format!("{message}{FIX_SEPARATOR}{fix}")
+}
+
+/// What is wrong and how to fix it, when a RON parse error was raised by a value's
+/// `Deserialize` through [`field_error`].
+pub fn split_field_error(code: &ron::Error) -> Option<(String, String)> {
+    if let ron::Error::Message(m) = code
+        && let Some((message, fix)) = m.split_once(FIX_SEPARATOR)
+    {
+        return Some((message.to_string(), fix.to_string()));
+    }
+    None
+}
+
+/// What is wrong and how to fix it, for a RON parse error of a scene file.
+pub(crate) fn message_and_fix(code: &ron::Error) -> (String, String) {
+    split_field_error(code).unwrap_or_else(|| (code.to_string(), ron_fix(code)))
+}
+
 /// A fix suggestion for a RON parse error.
 pub(crate) fn ron_fix(code: &ron::Error) -> String {
     use ron::Error as E;

@@ -4,9 +4,10 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use super::error::{SceneError, display_file, ron_fix};
+use super::error::{SceneError, display_file, message_and_fix};
 use super::locate::{locate, parse_path};
 use super::model::{AgentsSpec, MapSpec, ObstacleSpec, PolicySpec, Scene, SceneSource};
+use crate::fov::Fov;
 use crate::grid::GridMap;
 use crate::map::{self, AgentPlacement, MapError, Origin, TestSetInstance};
 use crate::resources::{Boundary, RewardTable, RobotModel};
@@ -63,12 +64,15 @@ impl Scene {
     ) -> Result<Scene, SceneError> {
         let options = ron::Options::default()
             .with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
-        let mut scene: Scene = options.from_str(text).map_err(|e| SceneError::Syntax {
-            file: display_file(path.as_deref()),
-            line: e.span.start.line,
-            col: e.span.start.col,
-            message: e.code.to_string(),
-            fix: ron_fix(&e.code),
+        let mut scene: Scene = options.from_str(text).map_err(|e| {
+            let (message, fix) = message_and_fix(&e.code);
+            SceneError::Syntax {
+                file: display_file(path.as_deref()),
+                line: e.span.start.line,
+                col: e.span.start.col,
+                message,
+                fix,
+            }
         })?;
         scene.source = SceneSource {
             path,
@@ -97,7 +101,7 @@ impl Scene {
                     })
                     .collect(),
             )),
-            fov: 9,
+            fov: Fov::DEFAULT,
             observation_boundary: Boundary::Obstacle,
             policy,
             rewards: RewardTable::default(),
@@ -184,16 +188,6 @@ impl Scene {
 
     /// Checks the settings that do not need the map.
     fn validate_settings(&self) -> Result<(), SceneError> {
-        if self.fov < 3 || self.fov.is_multiple_of(2) {
-            return Err(self.error(
-                "fov",
-                format!(
-                    "the field of view must be an odd number of cells ≥ 3, found {}",
-                    self.fov
-                ),
-                "use 3, 5, 7, 9 or 11",
-            ));
-        }
         if self.max_steps == 0 {
             return Err(self.error("max_steps", "max_steps must be at least 1", "use e.g. 256"));
         }
@@ -314,7 +308,8 @@ impl Scene {
                 ));
             }
         }
-        crate::imu::validate_imus(self)?;
+        super::validate_imus(self)?;
+        super::validate_cameras(self)?;
         let rw = &self.rewards;
         if [
             rw.step,
@@ -339,18 +334,9 @@ impl Scene {
     /// free cells, distinct, each goal reachable from its start; FOV smaller than the map.
     pub fn instance(&self) -> Result<Instance, SceneError> {
         let (map, provided) = self.resolve_map()?;
-        if self.fov >= map.height().min(map.width()) {
-            return Err(self.error(
-                "fov",
-                format!(
-                    "the field of view ({}) must be smaller than the map ({}x{})",
-                    self.fov,
-                    map.height(),
-                    map.width()
-                ),
-                "use a smaller odd fov or a larger map",
-            ));
-        }
+        self.fov
+            .fits(map.height(), map.width())
+            .map_err(|e| self.error("fov", e.to_string(), e.fix()))?;
         let agents = match (&self.agents, provided) {
             (Some(_), Some(_)) => {
                 return Err(self.error("agents", "the test-set map already provides the agents", "remove the `agents` field"));

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Deserializer};
 
 use crate::components::Material;
+use crate::fov::Fov;
 use crate::grid::{Cell, GridMap};
 use crate::resources::{Boundary, RewardTable, RobotModel};
 
@@ -25,8 +26,8 @@ pub struct Scene {
     #[serde(default)]
     pub agents: Option<AgentsSpec>,
     /// Observation window side l, odd and smaller than the map.
-    #[serde(default = "defaults::fov")]
-    pub fov: u32,
+    #[serde(default)]
+    pub fov: Fov,
     /// What the observation window shows outside the map.
     #[serde(default)]
     pub observation_boundary: Boundary,
@@ -61,10 +62,10 @@ pub struct Scene {
     pub physics: PhysicsSpec,
     /// IMUs mounted on agents (presets with overrides); see docs/imu.md.
     #[serde(default)]
-    pub imus: Vec<crate::imu::ImuSpec>,
+    pub imus: Vec<super::ImuSpec>,
     /// 360° and perspective cameras, mounted on agents or on stands; see docs/capture.md.
     #[serde(default)]
-    pub cameras: Vec<crate::camera::CameraSpec>,
+    pub cameras: Vec<super::CameraSpec>,
     /// Where the scene came from (set by the loader).
     #[serde(skip)]
     pub source: SceneSource,
@@ -80,9 +81,6 @@ pub struct SceneSource {
 }
 
 mod defaults {
-    pub fn fov() -> u32 {
-        9
-    }
     pub fn max_steps() -> u32 {
         256
     }

@@ -22,12 +22,13 @@ use bevy_ecs::prelude::*;
 use glam::{DVec2, Vec2};
 use panofleet_engine::camera::{
     Camera360, CameraId, CameraName, CameraOperator, CameraPlacement, CaptureSchedule,
-    CaptureState, PerspectiveCamera, resolve_cameras,
+    CaptureState, PerspectiveCamera,
 };
 use panofleet_engine::components::Material;
 use panofleet_engine::motion::MotionSegment;
 use panofleet_engine::prelude::*;
 use panofleet_engine::rng::stream;
+use panofleet_engine::scene::resolve_cameras;
 use panofleet_systems::render::material::surface_of;
 use panofleet_systems::render::{
     CameraPose, Footprint, PinholeIntrinsics, RenderContext, RenderedImage, SamplingMapCache,

@@ -4,6 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
+use panofleet_engine::fov::Fov;
+use panofleet_engine::scene::split_field_error;
 use serde::{Deserialize, Serialize};
 
 /// A configuration that cannot be used.
@@ -17,8 +19,8 @@ pub enum ConfigError {
         /// The OS error.
         source: std::io::Error,
     },
-    /// RON syntax or an unknown / mistyped field.
-    #[error("{file}:{line}:{col}: {message}; see plugins/dcc/configs/thesis.ron for every field")]
+    /// RON syntax, an unknown / mistyped field, or a value its type refuses.
+    #[error("{file}:{line}:{col}: {message}; {fix}")]
     Syntax {
         /// The file.
         file: PathBuf,
@@ -28,6 +30,8 @@ pub enum ConfigError {
         col: usize,
         /// The parser's message.
         message: String,
+        /// How to fix it.
+        fix: String,
     },
     /// A value out of range.
     #[error("{file}: field `{field}`: {message}; {fix}")]
@@ -47,8 +51,8 @@ pub enum ConfigError {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
-    /// Observation window side l (odd, 3–11).
-    pub fov: u32,
+    /// Observation window side l.
+    pub fov: Fov,
     /// Root seed of every random stream of the run.
     pub seed: u64,
     /// Where checkpoints, the CSV log, plots and the final weights go (relative to the config
@@ -182,7 +186,7 @@ pub struct LearnerConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
-            fov: 9,
+            fov: Fov::DEFAULT,
             seed: 0,
             out: "runs/fov9".into(),
             init_weights: None,
@@ -293,11 +297,20 @@ impl TrainConfig {
     pub fn from_ron(text: &str, file: &Path) -> Result<Self, ConfigError> {
         let options = ron::Options::default()
             .with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
-        let config: TrainConfig = options.from_str(text).map_err(|e| ConfigError::Syntax {
-            file: file.to_path_buf(),
-            line: e.span.start.line,
-            col: e.span.start.col,
-            message: e.code.to_string(),
+        let config: TrainConfig = options.from_str(text).map_err(|e| {
+            let (message, fix) = split_field_error(&e.code).unwrap_or_else(|| {
+                (
+                    e.code.to_string(),
+                    "see plugins/dcc/configs/thesis.ron for every field".into(),
+                )
+            });
+            ConfigError::Syntax {
+                file: file.to_path_buf(),
+                line: e.span.start.line,
+                col: e.span.start.col,
+                message,
+                fix,
+            }
         })?;
         config.check(file)?;
         Ok(config)
@@ -316,13 +329,6 @@ impl TrainConfig {
             message,
             fix: fix.into(),
         };
-        if self.fov < 3 || self.fov.is_multiple_of(2) || self.fov > 11 {
-            return Err(err(
-                "fov",
-                format!("{} is not an odd window side between 3 and 11", self.fov),
-                "write fov: 3, 5, 7, 9 or 11",
-            ));
-        }
         let c = &self.curriculum;
         if c.start.0 == 0 || c.start.1 < 5 || c.start.0 > c.max_agents || c.start.1 > c.max_size {
             return Err(err(
@@ -334,7 +340,7 @@ impl TrainConfig {
                 "write e.g. start: (2, 10)",
             ));
         }
-        if c.start.1 <= self.fov {
+        if self.fov.fits(c.start.1, c.start.1).is_err() {
             return Err(err(
                 "curriculum.start",
                 format!(
@@ -344,7 +350,7 @@ impl TrainConfig {
                 &format!(
                     "start the curriculum on larger maps, e.g. start: ({}, {})",
                     c.start.0,
-                    (self.fov / 5 + 1) * 5
+                    (self.fov.side() / 5 + 1) * 5
                 ),
             ));
         }
@@ -569,6 +575,6 @@ mod tests {
     fn an_even_fov_is_refused_with_the_fix() {
         let e = TrainConfig::from_ron("(fov: 4)", Path::new("c.ron")).unwrap_err();
         let m = e.to_string();
-        assert!(m.contains("`fov`") && m.contains("fov: 3, 5"), "{m}");
+        assert!(m.contains("`fov`") && m.contains("3, 5, 7, 9 or 11"), "{m}");
     }
 }

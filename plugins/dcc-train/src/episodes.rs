@@ -1,17 +1,18 @@
-//! Training episodes through the engine: a curriculum instance in its own ECS world, the DCC
-//! runtime (plugins/dcc) running the decision causal unit and the message rounds every tick,
-//! and either the network's ε-greedy actions (DQN actors) or LaCAM's plan (imitation data,
-//! the network then only supplies the hidden states and communication masks); every tick is
-//! recorded as [`TeamStep`]s of the chosen agents.
+//! Training episodes through the engine: a curriculum instance in its own ECS world with the
+//! run-time DCC plugin (plugins/dcc: decision causal unit, message rounds, Q-values, ε-greedy
+//! with its seeded streams) and either the network's actions (DQN actors, DAgger) or LaCAM's
+//! plan (imitation data; the network then only supplies the hidden states and communication
+//! masks); after every tick the recorder reads the runtime's state into [`TeamStep`]s of the
+//! chosen agents.
 
 use std::sync::Arc;
 
 use bevy_ecs::prelude::*;
-use panofleet_dcc::architecture::{ACTIONS, HIDDEN};
-use panofleet_dcc::network::{DccBuffers, DccNetwork, StepInput};
+use panofleet_dcc::network::DccNetwork;
+use panofleet_dcc::{DccPlugin, DccRole, DccRuntime, DccSystems};
 use panofleet_engine::map::generate_instance;
 use panofleet_engine::prelude::*;
-use panofleet_engine::rng::{StreamRng, stream};
+use panofleet_engine::rng::stream;
 use panofleet_systems::communication::{CommunicationLog, CommunicationScope};
 use panofleet_systems::observation::Observations;
 use rand::RngExt;
@@ -80,7 +81,7 @@ pub struct EpisodeSpec {
     /// The scene seed (tie-breaks, exploration draws).
     pub seed: u64,
     /// Window side.
-    pub fov: u32,
+    pub fov: Fov,
     /// Episode length limit, ticks.
     pub max_steps: u32,
     /// The curriculum setting it was drawn from (agents, side).
@@ -108,7 +109,7 @@ pub fn draw_episode(
     curriculum: &Curriculum,
     seed: u64,
     id: u64,
-    fov: u32,
+    fov: Fov,
     max_steps: u32,
 ) -> Result<EpisodeSpec, EpisodeError> {
     let mut rng = stream(seed, "train.instance", id);
@@ -126,76 +127,54 @@ pub fn draw_episode(
     })
 }
 
-/// The network's per-tick state in a training world.
-#[derive(Resource)]
-pub struct Recorder {
-    network: Arc<DccNetwork>,
-    epsilon: f32,
-    explore: Vec<StreamRng>,
-    /// GRU states entering the current tick, `[agents × 256]`.
-    pub hidden_in: Vec<f32>,
-    /// GRU states leaving the tick (after communication).
-    pub hidden: Vec<f32>,
-    /// Previous actions entering the tick.
-    pub last_actions: Vec<Option<Action>>,
-    /// Request pairs, Q-values and greedy actions of the tick.
-    pub buffers: DccBuffers,
-    /// DAgger: LaCAM's action for every agent this tick (empty otherwise).
-    pub labels: Vec<Action>,
-}
+/// DAgger: the expert's action for every agent this tick (empty for other drivers).
+#[derive(Resource, Default)]
+pub struct ExpertLabels(pub Vec<Action>);
 
 /// The network in a training world, and whoever decides there: the network (ε-greedy), LaCAM
 /// (the network then only supplies hidden states and masks), or the network with LaCAM's
-/// labels (DAgger).
+/// labels (DAgger). The network is the run-time [`DccPlugin`] itself, so training plays
+/// exactly the tick a scene with `Dcc(...)` plays; [`play_episode`] reads its
+/// [`DccRuntime`] after every tick.
 pub struct RecorderPlugin {
     network: Arc<DccNetwork>,
     driver: Driver,
 }
 
+impl RecorderPlugin {
+    fn dcc(&self, role: DccRole, epsilon: f32) -> DccPlugin {
+        DccPlugin {
+            network: self.network.clone(),
+            scope: CommunicationScope::Causal,
+            epsilon,
+            role,
+        }
+    }
+}
+
 impl Plugin for RecorderPlugin {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
-        let seed = sim.scene().seed;
-        let n = sim.instance().agents.starts.len();
-        sim.enable_observations();
-        if sim.world_mut().get_resource::<CommunicationLog>().is_none() {
-            sim.insert_resource(CommunicationLog::default());
-        }
-        sim.insert_resource(Recorder {
-            network: self.network.clone(),
-            epsilon: match self.driver {
-                Driver::Network { epsilon } => epsilon,
-                Driver::Expert { .. } | Driver::Dagger { .. } => 0.0,
-            },
-            explore: (0..n)
-                .map(|i| stream(seed, "dcc.explore", i as u64))
-                .collect(),
-            hidden_in: vec![0.0; n * HIDDEN],
-            hidden: vec![0.0; n * HIDDEN],
-            last_actions: vec![None; n],
-            buffers: DccBuffers::default(),
-            labels: Vec::new(),
-        });
-        sim.add_systems(SimSystems::Talk, run_recorded_network);
+        sim.insert_resource(ExpertLabels::default());
         match self.driver {
-            Driver::Network { .. } => {
-                sim.add_systems(SimSystems::Decide, choose_recorded_actions);
-            }
+            Driver::Network { epsilon } => self.dcc(DccRole::Acts, epsilon).build(sim),
             Driver::Expert { iterations } => {
                 lacam(iterations).build(sim)?;
+                self.dcc(DccRole::Observes, 0.0).build(sim)
             }
             Driver::Dagger { iterations } => {
                 // LaCAM writes its step first (replanning whenever the agents left its plan),
                 // the labels are kept, then the network's choice overwrites the actions.
                 lacam(iterations).build(sim)?;
+                self.dcc(DccRole::Acts, 0.0).build(sim)?;
                 sim.add_systems(
                     SimSystems::Decide,
-                    (keep_expert_labels, choose_recorded_actions)
-                        .chain()
-                        .after(panofleet_lacam::follow_lacam_plan),
+                    keep_expert_labels
+                        .after(panofleet_lacam::follow_lacam_plan)
+                        .before(DccSystems::Act),
                 );
+                Ok(())
             }
         }
-        Ok(())
     }
 
     fn name(&self) -> &str {
@@ -203,61 +182,10 @@ impl Plugin for RecorderPlugin {
     }
 }
 
-/// Talk: the DCC runtime on every agent (decision causal unit, request and reply rounds,
-/// Q-values), keeping the states entering and leaving the tick.
-pub fn run_recorded_network(
-    obs: Res<Observations>,
-    index: Res<AgentIndex>,
-    parallelism: Res<Parallelism>,
-    agents: Query<(&AgentId, &LastAction)>,
-    mut recorder: ResMut<Recorder>,
-    mut log: ResMut<CommunicationLog>,
-) {
-    let r = &mut *recorder;
-    std::mem::swap(&mut r.hidden_in, &mut r.hidden);
-    for (id, last) in &agents {
-        r.last_actions[id.0 as usize] = last.0;
-    }
-    let input = StepInput {
-        observations: &obs.data,
-        positions: &index.positions,
-        neighbour_offsets: &obs.offsets,
-        neighbours: &obs.neighbours,
-        last_actions: &r.last_actions,
-        hidden: &r.hidden_in,
-    };
-    r.network.select_requests(
-        &input,
-        CommunicationScope::Causal,
-        &parallelism,
-        &mut r.buffers,
-    );
-    log.record(r.buffers.pairs.iter().copied());
-    r.network.communicate(&index.positions, &mut r.buffers);
-    r.network.q_values(&mut r.buffers);
-    r.hidden.clear();
-    r.hidden.extend_from_slice(&r.buffers.hidden);
-}
-
 /// Decide (DAgger): LaCAM's actions of the tick become the expert labels.
-pub fn keep_expert_labels(actions: Res<Actions>, mut recorder: ResMut<Recorder>) {
-    recorder.labels.clear();
-    recorder.labels.extend_from_slice(&actions.0);
-}
-
-/// Decide: greedy, or with probability ε a uniformly random action.
-pub fn choose_recorded_actions(mut recorder: ResMut<Recorder>, mut actions: ResMut<Actions>) {
-    let r = &mut *recorder;
-    for (i, &g) in r.buffers.greedy.iter().enumerate() {
-        let mut a = g as usize;
-        if r.epsilon > 0.0 {
-            let rng = &mut r.explore[i];
-            if rng.random::<f32>() < r.epsilon {
-                a = rng.random_range(0..ACTIONS as u32) as usize;
-            }
-        }
-        actions.0[i] = Action::from_index(a).expect("five actions");
-    }
+pub fn keep_expert_labels(actions: Res<Actions>, mut labels: ResMut<ExpertLabels>) {
+    labels.0.clear();
+    labels.0.extend_from_slice(&actions.0);
 }
 
 /// The scene policy of a training world: the network being trained, with its driver.
@@ -279,7 +207,11 @@ impl PolicyFactory for TrainingPolicy {
         true
     }
 
-    fn plugin(&self, _spec: &PolicySpec, _scene: &Scene) -> Result<Box<dyn Plugin>, SceneError> {
+    fn plugin(
+        &self,
+        _spec: &PolicySpec,
+        _context: &PolicyContext,
+    ) -> Result<Box<dyn Plugin>, PolicyRefusal> {
         Ok(Box::new(RecorderPlugin {
             network: self.network.clone(),
             driver: self.driver,
@@ -334,7 +266,8 @@ pub fn play_episode(
     while sim.tick() {
         ticks += 1;
         let world = sim.world();
-        let rec = world.resource::<Recorder>();
+        let dcc = world.resource::<DccRuntime>();
+        let labels = &world.resource::<ExpertLabels>().0;
         let obs = world.resource::<Observations>();
         let index = world.resource::<AgentIndex>();
         let actions = world.resource::<Actions>();
@@ -342,15 +275,15 @@ pub fn play_episode(
         let view = TickView {
             fov: spec.fov,
             observations: &obs.data,
-            hidden: &rec.hidden_in,
-            last_actions: &rec.last_actions,
+            hidden: dcc.hidden_in(),
+            last_actions: dcc.last_actions(),
             positions: &index.positions,
-            pairs: &rec.buffers.pairs,
+            pairs: dcc.pairs(),
             actions: &actions.0,
             rewards: &outcome.rewards,
         };
         for (k, &a) in who.iter().enumerate() {
-            steps[k].push(view.team(a, team_limit, rec.labels.get(a).copied()));
+            steps[k].push(view.team(a, team_limit, labels.get(a).copied()));
         }
     }
     let state = sim.episode();
@@ -369,14 +302,18 @@ mod tests {
     use crate::config::CurriculumConfig;
     use panofleet_dcc::DccWeights;
 
-    fn network(fov: u32) -> Arc<DccNetwork> {
-        Arc::new(DccNetwork::new(&DccWeights::random(fov, 1).unwrap()).unwrap())
+    fn fov(l: u32) -> Fov {
+        Fov::new(l).unwrap()
+    }
+
+    fn network(l: u32) -> Arc<DccNetwork> {
+        Arc::new(DccNetwork::new(&DccWeights::random(fov(l), 1)).unwrap())
     }
 
     #[test]
     fn expert_episodes_follow_lacam_to_the_goals_and_record_every_agent() {
         let c = Curriculum::new(CurriculumConfig::default());
-        let spec = draw_episode(&c, 3, 0, 3, 64).unwrap();
+        let spec = draw_episode(&c, 3, 0, fov(3), 64).unwrap();
         let ep = play_episode(
             &network(3),
             &spec,
@@ -399,7 +336,7 @@ mod tests {
     #[test]
     fn actor_episodes_are_reproducible_for_a_seed() {
         let c = Curriculum::new(CurriculumConfig::default());
-        let spec = draw_episode(&c, 5, 7, 5, 32).unwrap();
+        let spec = draw_episode(&c, 5, 7, fov(5), 32).unwrap();
         let net = network(5);
         let a = play_episode(
             &net,
@@ -423,10 +360,89 @@ mod tests {
     }
 
     #[test]
+    fn an_actor_episode_is_the_episode_a_scene_with_dcc_epsilon_plays() {
+        // The trainer's actor and `Dcc(epsilon: …)` in a scene run the same systems: the same
+        // actions tick by tick, the same pairs, the same end, bit for bit.
+        let mut c = Curriculum::new(CurriculumConfig::default());
+        c.open_all(6, 15);
+        let spec = draw_episode(&c, 21, 4, fov(5), 40).unwrap();
+        let weights = DccWeights::random(fov(5), 9);
+        let file = std::env::temp_dir().join(format!(
+            "panofleet-actor-vs-scene-{}.safetensors",
+            std::process::id()
+        ));
+        weights.save(&file).unwrap();
+        let net = Arc::new(DccNetwork::new(&weights).unwrap());
+        let actor = play_episode(
+            &net,
+            &spec,
+            Driver::Network { epsilon: 0.3 },
+            Recorded::All,
+            8,
+        )
+        .unwrap();
+
+        let policy = PolicySpec::parse(&format!(
+            "Dcc(weights: {:?}, epsilon: 0.3)",
+            file.to_string_lossy()
+        ))
+        .unwrap();
+        let mut scene = Scene::from_instance("scene", spec.instance.clone(), policy);
+        scene.fov = spec.fov;
+        scene.seed = spec.seed;
+        scene.max_steps = spec.max_steps;
+        scene.physics.enabled = false;
+        struct Dcc;
+        impl Plugin for Dcc {
+            fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
+                sim.register_policy(panofleet_dcc::DccPolicy);
+                Ok(())
+            }
+        }
+        let mut sim = Sim::builder(scene)
+            .add_plugins(panofleet_systems::CorePlugins)
+            .add_plugin(Dcc)
+            .build()
+            .unwrap();
+        let (mut ticks, mut explored) = (0, 0);
+        while sim.tick() {
+            let actions = &sim.resource::<Actions>().0;
+            let dcc = sim.resource::<DccRuntime>();
+            explored += (0..actions.len())
+                .filter(|&a| actions[a].index() as u8 != dcc.greedy()[a])
+                .count();
+            for (a, steps) in actor.steps.iter().enumerate() {
+                let step = &steps[ticks];
+                assert_eq!(
+                    step.action,
+                    actions[a].index() as u8,
+                    "tick {ticks} agent {a}"
+                );
+                let pairs_of_a = dcc.pairs().iter().filter(|(i, _)| *i == a as u32).count();
+                let recorded = step.pairs.iter().filter(|(i, _)| *i == 0).count();
+                assert!(recorded <= pairs_of_a, "tick {ticks} agent {a}");
+            }
+            ticks += 1;
+        }
+        std::fs::remove_file(&file).ok();
+        assert_eq!(ticks, actor.ticks as usize);
+        assert_eq!(sim.episode().solved, actor.solved);
+        assert_eq!(
+            sim.resource::<CommunicationLog>().total_pairs,
+            actor.pairs,
+            "request-reply pairs"
+        );
+        assert!(
+            explored > 0,
+            "ε = 0.3 made some agent leave its greedy action"
+        );
+    }
+
+    #[test]
     fn dagger_episodes_are_played_by_the_network_and_labelled_by_lacam_from_where_agents_stand() {
         let mut c = Curriculum::new(CurriculumConfig::default());
         c.open_all(6, 15);
-        let spec = draw_episode(&c, 11, 3, 3, 48).unwrap();
+        let spec = draw_episode(&c, 11, 3, fov(3), 48).unwrap();
         let net = network(3);
         let dagger = play_episode(
             &net,

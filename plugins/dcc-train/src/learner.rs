@@ -444,6 +444,7 @@ mod tests {
     use crate::config::CurriculumConfig;
     use crate::curriculum::Curriculum;
     use crate::episodes::{Driver, Recorded, draw_episode, play_episode};
+    use panofleet_engine::fov::Fov;
 
     /// Agent 0's sequence of one ε-greedy FOV 3 episode of a random network (weights from
     /// `weights_seed`) on a curriculum instance of up to `agents` agents on 10×10.
@@ -454,11 +455,11 @@ mod tests {
         epsilon: f32,
         team_limit: usize,
     ) -> (DccWeights, Arc<DccNetwork>, Arc<Sequence>) {
-        let weights = DccWeights::random(3, weights_seed).unwrap();
+        let weights = DccWeights::random(Fov::new(3).unwrap(), weights_seed);
         let network = Arc::new(DccNetwork::new(&weights).unwrap());
         let mut c = Curriculum::new(CurriculumConfig::default());
         c.open_all(agents, 10);
-        let spec = draw_episode(&c, seed, id, 3, max_steps).unwrap();
+        let spec = draw_episode(&c, seed, id, Fov::new(3).unwrap(), max_steps).unwrap();
         let ep = play_episode(
             &network,
             &spec,
@@ -496,7 +497,7 @@ mod tests {
         // Partners' states are stored as bf16 (8 significant bits): the only difference.
         assert!(err < 2e-2, "max |Δh| {err}");
         // Another network burns in to another state, and no burn-in is the stored state.
-        let other = DccNetwork::new(&DccWeights::random(3, 5).unwrap()).unwrap();
+        let other = DccNetwork::new(&DccWeights::random(Fov::new(3).unwrap(), 5)).unwrap();
         let g = burn_in(&other, &seq, t, 10, &mut buffers);
         let diff = max_abs_diff(&g, &stored);
         assert!(diff > 0.1, "max |Δh| {diff}");

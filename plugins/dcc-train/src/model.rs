@@ -14,6 +14,7 @@ use panofleet_dcc::architecture::{
     ACTIONS, COMM_LAYERS, DccArchitecture, HEAD_DIM, HEADS, HIDDEN, LEAKY_SLOPE,
     OBSERVATION_CHANNELS, POSITION_EMBEDDING,
 };
+use panofleet_engine::fov::Fov;
 
 use crate::team::{NO_ACTION, TeamStep, from_bf16};
 
@@ -30,7 +31,7 @@ pub struct DccModel {
     #[module(skip)]
     shapes: Vec<Vec<usize>>,
     #[module(skip)]
-    fov: u32,
+    fov: Fov,
 }
 
 /// A batch of teams as tensors: `samples × slots` members (slot 0 is the trained agent),
@@ -58,11 +59,11 @@ pub struct TeamBatch {
 
 impl TeamBatch {
     /// Builds the tensors of `steps` on `device` for window side `fov`.
-    pub fn new(steps: &[&TeamStep], fov: u32, device: &Device) -> Self {
-        let l = fov as usize;
-        let obs_len = OBSERVATION_CHANNELS * l * l;
-        let cells = l * l;
-        let radius = (fov as i32 - 1) / 2;
+    pub fn new(steps: &[&TeamStep], fov: Fov, device: &Device) -> Self {
+        let l = fov.side() as usize;
+        let obs_len = fov.observation_len();
+        let cells = fov.cells();
+        let radius = fov.radius();
         let b = steps.len();
         let k = steps.iter().map(|s| s.members()).max().unwrap_or(1).max(1);
         let mut obs = vec![0f32; b * k * obs_len];
@@ -175,7 +176,7 @@ impl DccModel {
 
     /// The current tensors as DCC weights (PyTorch state_dict names).
     pub fn to_weights(&self) -> DccWeights {
-        let mut w = DccWeights::random(self.fov, 0).expect("the model's fov is valid");
+        let mut w = DccWeights::random(self.fov, 0);
         for (p, name) in self.params.iter().zip(&self.names) {
             let data = p.val().detach().into_data();
             let values = data.as_slice::<f32>().expect("f32 parameters");
@@ -187,7 +188,7 @@ impl DccModel {
     }
 
     /// Window side.
-    pub fn fov(&self) -> u32 {
+    pub fn fov(&self) -> Fov {
         self.fov
     }
 
@@ -234,7 +235,7 @@ impl DccModel {
 
     /// Encoder: `[n, 6, l, l]` → `[n, 256]`.
     pub fn encode(&self, observations: Tensor<4>) -> Tensor<2> {
-        let arch = DccArchitecture::for_fov(self.fov).expect("valid fov");
+        let arch = DccArchitecture::for_fov(self.fov);
         let n = observations.dims()[0];
         let mut x = observations;
         for k in 0..arch.conv_channels.len() {
@@ -345,10 +346,10 @@ mod tests {
     use rand::RngExt;
 
     /// A random team of `m` members in a window of side `fov` with some request pairs.
-    fn random_step(fov: u32, m: usize, seed: u64) -> TeamStep {
+    fn random_step(fov: Fov, m: usize, seed: u64) -> TeamStep {
         let mut rng = stream(seed, "test.team", 0);
-        let l = fov as usize;
-        let r = (fov as i32 - 1) / 2;
+        let l = fov.side() as usize;
+        let r = fov.radius();
         let mut offsets = vec![(0i8, 0i8)];
         while offsets.len() < m {
             let o = (
@@ -388,8 +389,9 @@ mod tests {
 
     #[test]
     fn burn_forward_matches_the_runtime_on_the_same_weights() {
-        for (fov, members) in [(3, 3), (5, 4), (9, 5), (11, 2)] {
-            let weights = DccWeights::random(fov, 11).unwrap();
+        for (l, members) in [(3, 3), (5, 4), (9, 5), (11, 2)] {
+            let fov = Fov::new(l).unwrap();
+            let weights = DccWeights::random(fov, 11);
             let device = Device::flex();
             let model = DccModel::from_weights(&weights, &device);
             let runtime = DccNetwork::new(&weights).unwrap();
@@ -418,7 +420,7 @@ mod tests {
 
     #[test]
     fn weights_survive_the_round_trip_through_the_model() {
-        let w = DccWeights::random(5, 2).unwrap();
+        let w = DccWeights::random(Fov::new(5).unwrap(), 2);
         let back = DccModel::from_weights(&w, &Device::flex()).to_weights();
         assert_eq!(w.tensors(), back.tensors());
     }

@@ -5,6 +5,7 @@
 
 use panofleet_dcc::architecture::{ACTIONS, HIDDEN};
 use panofleet_dcc::network::position_index;
+use panofleet_engine::fov::Fov;
 use panofleet_engine::grid::{Action, Cell};
 
 /// "No previous action" (episode start) in [`TeamStep::last_actions`].
@@ -46,7 +47,7 @@ pub fn from_bf16(x: u16) -> f32 {
 /// Everything about one tick of a whole team of agents that team extraction needs.
 pub struct TickView<'a> {
     /// Window side l.
-    pub fov: u32,
+    pub fov: Fov,
     /// `[agents × 6l²]` observations.
     pub observations: &'a [f32],
     /// `[agents × 256]` GRU states entering the tick.
@@ -93,7 +94,7 @@ impl TickView<'_> {
                 }
             }
         }
-        let obs_len = 6 * (self.fov * self.fov) as usize;
+        let obs_len = self.fov.observation_len();
         let mut step = TeamStep {
             observations: Vec::with_capacity(members.len() * obs_len),
             hidden: Vec::with_capacity(members.len() * HIDDEN),
@@ -179,7 +180,7 @@ mod tests {
 
     #[test]
     fn a_team_holds_partners_and_their_request_senders_and_only_their_pairs() {
-        let fov = 3;
+        let fov = Fov::new(3).unwrap();
         let n = 5;
         let obs: Vec<f32> = (0..n * 54).map(|k| (k % 2) as f32).collect();
         let hidden = vec![0.5; n * HIDDEN];

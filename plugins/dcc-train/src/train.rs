@@ -22,6 +22,7 @@ use burn::tensor::Device;
 use crossbeam::channel;
 use panofleet_dcc::DccWeights;
 use panofleet_dcc::network::DccNetwork;
+use panofleet_engine::fov::Fov;
 use panofleet_engine::rng::stream;
 use serde::{Deserialize, Serialize};
 
@@ -225,7 +226,7 @@ impl Trainer {
         } else {
             let weights = match init {
                 Some(p) => DccWeights::load(p, config.fov)?,
-                None => DccWeights::random(config.fov, config.seed)?,
+                None => DccWeights::random(config.fov, config.seed),
             };
             let learner = Learner::new(&weights, config.learner.clone(), device)
                 .with_threads(config.learner_threads);
@@ -757,7 +758,7 @@ impl Trainer {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct TrainingRecord {
     /// Window side.
-    pub fov: u32,
+    pub fov: Fov,
     /// Learner steps.
     pub steps: u64,
     /// Of which imitation.
@@ -859,7 +860,7 @@ mod tests {
 
     fn tiny(out: &str) -> TrainConfig {
         let mut c = TrainConfig {
-            fov: 3,
+            fov: Fov::new(3).unwrap(),
             out: out.into(),
             learner_threads: 2,
             max_episode_steps: 40,
@@ -892,7 +893,8 @@ mod tests {
         let a = dir("straight");
         let mut t = Trainer::new(c.clone(), &a, None).unwrap();
         t.run(&Silent).unwrap();
-        let straight = DccWeights::load(&a.join("weights.safetensors"), 3).unwrap();
+        let straight =
+            DccWeights::load(&a.join("weights.safetensors"), Fov::new(3).unwrap()).unwrap();
 
         let b = dir("resumed");
         let mut t = Trainer::new(c.clone(), &b, None).unwrap();
@@ -902,7 +904,8 @@ mod tests {
         let mut t = Trainer::new(c.clone(), &b, None).unwrap();
         assert_eq!(t.state().step, 2, "resumes from the checkpoint");
         t.run(&Silent).unwrap();
-        let resumed = DccWeights::load(&b.join("weights.safetensors"), 3).unwrap();
+        let resumed =
+            DccWeights::load(&b.join("weights.safetensors"), Fov::new(3).unwrap()).unwrap();
         assert_eq!(straight.tensors(), resumed.tensors());
         let log = std::fs::read_to_string(b.join("log.csv")).unwrap();
         assert!(log.starts_with("step,stage,loss"));
@@ -928,7 +931,8 @@ mod tests {
         let mut t = Trainer::new(c.clone(), &a, None).unwrap();
         t.run(&Silent).unwrap();
         let straight_state = t.state().clone();
-        let straight = DccWeights::load(&a.join("weights.safetensors"), 3).unwrap();
+        let straight =
+            DccWeights::load(&a.join("weights.safetensors"), Fov::new(3).unwrap()).unwrap();
 
         let b = dir("dqn-resumed");
         let mut t = Trainer::new(c.clone(), &b, None).unwrap();
@@ -941,7 +945,8 @@ mod tests {
         let mut t = Trainer::new(c, &b, None).unwrap();
         assert_eq!(t.state().step, 5, "resumes from the checkpoint");
         t.run(&Silent).unwrap();
-        let resumed = DccWeights::load(&b.join("weights.safetensors"), 3).unwrap();
+        let resumed =
+            DccWeights::load(&b.join("weights.safetensors"), Fov::new(3).unwrap()).unwrap();
         assert_eq!(straight.tensors(), resumed.tensors());
         let s = t.state();
         assert_eq!(
@@ -978,8 +983,8 @@ mod tests {
         let mut t = Trainer::new(long.clone(), &b, None).expect("a longer stage resumes");
         assert_eq!(t.state().step, 4);
         t.run(&Silent).unwrap();
-        let x = DccWeights::load(&a.join("weights.safetensors"), 3).unwrap();
-        let y = DccWeights::load(&b.join("weights.safetensors"), 3).unwrap();
+        let x = DccWeights::load(&a.join("weights.safetensors"), Fov::new(3).unwrap()).unwrap();
+        let y = DccWeights::load(&b.join("weights.safetensors"), Fov::new(3).unwrap()).unwrap();
         assert_eq!(x.tensors(), y.tensors());
         // Shortening is not extending, and nor is any other change.
         let mut other = long.clone();

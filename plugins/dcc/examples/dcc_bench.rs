@@ -69,7 +69,7 @@ fn main() {
 
 fn encoder(o: &Options) {
     println!("## encoder throughput (fov 9, random binary observations)");
-    let net = DccNetwork::new(&DccWeights::random(9, 0).unwrap()).unwrap();
+    let net = DccNetwork::new(&DccWeights::random(Fov::DEFAULT, 0)).unwrap();
     let obs_len = 6 * 81;
     for threads in [1, o.threads] {
         let par = Parallelism::with_threads(threads);
@@ -270,7 +270,9 @@ fn fovs(o: &Options) {
     let mut table: Vec<(u32, Vec<f64>, Vec<f64>)> = Vec::new();
     for fov in [3u32, 5, 7, 9, 11] {
         let path = dir.join(format!("fov{fov}.safetensors"));
-        DccWeights::random(fov, 0).unwrap().save(&path).unwrap();
+        DccWeights::random(Fov::new(fov).unwrap(), 0)
+            .save(&path)
+            .unwrap();
         let policy = format!("Dcc(weights: {:?}, fov: {fov})", path.to_str().unwrap());
         let mut per_agent = Vec::new();
         let mut samples = Vec::new();
@@ -290,7 +292,7 @@ fn fovs(o: &Options) {
     println!("|---|---|{}---|---|", "---|".repeat(cases.len()));
     let thesis = [1.0, 1.34, 1.95, 2.27, 3.69];
     for (k, (fov, per_agent, samples)) in table.iter().enumerate() {
-        let arch = DccArchitecture::for_fov(*fov).unwrap();
+        let arch = DccArchitecture::for_fov(Fov::new(*fov).unwrap());
         print!("| {fov} | {:.2} |", 2.0 * arch.encoder_macs() as f64 / 1e6);
         let mut ratio = 0.0;
         for c in 0..cases.len() {

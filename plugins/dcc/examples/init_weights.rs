@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use panofleet_dcc::DccWeights;
+use panofleet_engine::fov::Fov;
 
 fn main() -> ExitCode {
     match run(std::env::args().skip(1).collect()) {
@@ -29,7 +30,10 @@ fn run(args: Vec<String>) -> Result<(), String> {
                 fov = Some(
                     value()?
                         .parse::<u32>()
-                        .map_err(|e| format!("--fov: {e}; {usage}"))?,
+                        .map_err(|e| format!("--fov: {e}; {usage}"))
+                        .and_then(|l| {
+                            Fov::new(l).map_err(|e| format!("--fov: {e}; {}", e.fix()))
+                        })?,
                 )
             }
             "--seed" => {
@@ -43,7 +47,7 @@ fn run(args: Vec<String>) -> Result<(), String> {
     }
     let fov = fov.ok_or(format!("--fov is required; {usage}"))?;
     let out = out.ok_or(format!("--out is required; {usage}"))?;
-    let weights = DccWeights::random(fov, seed).map_err(|e| e.to_string())?;
+    let weights = DccWeights::random(fov, seed);
     weights.save(&out).map_err(|e| e.to_string())?;
     let params: usize = weights.tensors().values().map(Vec::len).sum();
     println!(

@@ -3,8 +3,8 @@
 //! GRU 261→256, a request and a reply communication layer (4 heads × 32, 16-dim position
 //! embedding of an l×l one-hot), dueling head — and the PyTorch tensor names and shapes.
 
-/// Observation channels (other agents, obstacles, four heuristic channels).
-pub const OBSERVATION_CHANNELS: usize = 6;
+use panofleet_engine::fov::Fov;
+pub use panofleet_engine::fov::OBSERVATION_CHANNELS;
 /// Actions (up, down, left, right, stay).
 pub const ACTIONS: usize = 5;
 /// Width of the GRU hidden state and of the encoder output.
@@ -23,45 +23,42 @@ pub const COMM_LAYERS: [&str; 2] = ["request_comm", "reply_comm"];
 /// Layer sizes of the network for one field of view.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct DccArchitecture {
-    /// Window side l (odd, ≥ 3).
-    pub fov: u32,
+    /// Window side l.
+    pub fov: Fov,
     /// Output channels of each convolution (the last one is [`HIDDEN`]).
     pub conv_channels: Vec<usize>,
 }
 
 impl DccArchitecture {
-    /// The network for window side `fov`, or `None` unless `fov` is odd and at least 3.
+    /// The network for window side `fov`.
     ///
     /// (l − 1)/2 layers L; layer k (1-based) has `round(256·k/L / 16)·16` channels: at l = 9
     /// that is 64, 128, 192, 256 (the reference DCC network); l = 3 has one 6→256 layer,
     /// l = 5 two (128, 256), l = 7 three (80, 176, 256), l = 11 five (48, 96, 160, 208, 256).
-    pub fn for_fov(fov: u32) -> Option<Self> {
-        if fov < 3 || fov.is_multiple_of(2) {
-            return None;
-        }
-        let layers = ((fov - 1) / 2) as usize;
+    pub fn for_fov(fov: Fov) -> Self {
+        let layers = fov.radius() as usize;
         let conv_channels = (1..=layers)
             .map(|k| {
                 let width = HIDDEN as f64 * k as f64 / layers as f64;
                 ((width / 16.0).round() as usize * 16).max(16)
             })
             .collect();
-        Some(Self { fov, conv_channels })
+        Self { fov, conv_channels }
     }
 
     /// Window radius r = (l − 1)/2.
     pub fn radius(&self) -> i32 {
-        (self.fov as i32 - 1) / 2
+        self.fov.radius()
     }
 
     /// Cells in the window (the size of the position one-hot), l².
     pub fn window_cells(&self) -> usize {
-        (self.fov * self.fov) as usize
+        self.fov.cells()
     }
 
     /// Floats of one observation, 6·l².
     pub fn observation_len(&self) -> usize {
-        OBSERVATION_CHANNELS * self.window_cells()
+        self.fov.observation_len()
     }
 
     /// Width of a message: heads × head width.
@@ -124,7 +121,7 @@ impl DccArchitecture {
 
     /// Multiply-adds of the encoder for one observation.
     pub fn encoder_macs(&self) -> usize {
-        let mut side = self.fov as usize;
+        let mut side = self.fov.side() as usize;
         let mut cin = OBSERVATION_CHANNELS;
         let mut total = 0;
         for &cout in &self.conv_channels {
@@ -142,7 +139,7 @@ mod tests {
 
     #[test]
     fn fov_nine_is_the_reference_encoder() {
-        let a = DccArchitecture::for_fov(9).unwrap();
+        let a = DccArchitecture::for_fov(Fov::DEFAULT);
         assert_eq!(a.conv_channels, vec![64, 128, 192, 256]);
         assert_eq!(a.encoder_macs(), 4_445_568);
     }
@@ -151,13 +148,11 @@ mod tests {
     fn every_fov_of_the_study_ends_in_one_pixel_of_256_channels_and_costs_more_with_l() {
         let mut last = 0;
         for l in [3, 5, 7, 9, 11] {
-            let a = DccArchitecture::for_fov(l).unwrap();
+            let a = DccArchitecture::for_fov(Fov::new(l).unwrap());
             assert_eq!(a.conv_channels.len(), ((l - 1) / 2) as usize);
             assert_eq!(*a.conv_channels.last().unwrap(), HIDDEN);
             assert!(a.encoder_macs() > last, "fov {l}");
             last = a.encoder_macs();
         }
-        assert!(DccArchitecture::for_fov(4).is_none());
-        assert!(DccArchitecture::for_fov(1).is_none());
     }
 }

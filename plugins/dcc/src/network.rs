@@ -324,7 +324,7 @@ impl DccNetwork {
             )?);
             cin = cout;
         }
-        let encoder = ConvStack::new(layers, OBSERVATION_CHANNELS, arch.fov as usize)?;
+        let encoder = ConvStack::new(layers, OBSERVATION_CHANNELS, arch.fov.side() as usize)?;
         let gates = 3 * HIDDEN;
         let recurrent = Linear::from_torch(
             tensor(weights, "recurrent.weight_ih"),
@@ -427,7 +427,7 @@ impl DccNetwork {
     ) {
         let n = input.positions.len();
         let obs_len = self.architecture.observation_len();
-        let l = self.architecture.fov as usize;
+        let l = self.architecture.fov.side() as usize;
         let radius = self.architecture.radius();
         assert_eq!(
             input.observations.len(),

@@ -28,7 +28,7 @@ pub struct DccSettings {
     pub weights: Option<String>,
     /// Window side the weights are for; must equal the scene's `fov` (default: the scene's).
     #[serde(default, deserialize_with = "present")]
-    pub fov: Option<u32>,
+    pub fov: Option<Fov>,
     /// Whom agents request from: `Causal` (the decision causal unit, default) or `Broadcast`
     /// (DHC-style: the up-to-3 nearest agents in view).
     #[serde(default)]
@@ -48,7 +48,7 @@ fn present<'de, D: serde::Deserializer<'de>, T: Deserialize<'de>>(
 
 /// The shipped weights for window side `fov`: `plugins/dcc/weights/fov{fov}.safetensors`
 /// relative to the working directory when it exists there, else in this crate's folder.
-pub fn default_weights_path(fov: u32) -> PathBuf {
+pub fn default_weights_path(fov: Fov) -> PathBuf {
     let relative = Path::new("plugins/dcc/weights").join(format!("fov{fov}.safetensors"));
     if relative.exists() {
         return relative;
@@ -61,8 +61,8 @@ pub fn default_weights_path(fov: u32) -> PathBuf {
 
 /// Networks already built, by file (path, length, modification time) and fov, so that many
 /// episodes with the same weights load them once.
-fn load_network(path: &Path, fov: u32) -> Result<Arc<DccNetwork>, WeightsError> {
-    type Key = (PathBuf, u64, Option<std::time::SystemTime>, u32);
+fn load_network(path: &Path, fov: Fov) -> Result<Arc<DccNetwork>, WeightsError> {
+    type Key = (PathBuf, u64, Option<std::time::SystemTime>, Fov);
     type Cache = Mutex<Vec<(Key, Arc<DccNetwork>)>>;
     static CACHE: OnceLock<Cache> = OnceLock::new();
     let meta = std::fs::metadata(path).ok();
@@ -102,39 +102,43 @@ impl PolicyFactory for DccPolicy {
         true
     }
 
-    fn plugin(&self, spec: &PolicySpec, scene: &Scene) -> Result<Box<dyn Plugin>, SceneError> {
+    fn plugin(
+        &self,
+        spec: &PolicySpec,
+        context: &PolicyContext,
+    ) -> Result<Box<dyn Plugin>, PolicyRefusal> {
         let settings: DccSettings = spec.settings().map_err(|e| {
-            scene.error(
-                "policy",
-                format!("bad Dcc settings: {}", e.code),
-                "write e.g. `Dcc()`, `Dcc(weights: \"fov9.safetensors\", fov: 9)` or `Dcc(communication: Broadcast)`",
+            PolicyRefusal::bad_settings(
+                "Dcc",
+                &e,
+                "e.g. `Dcc()`, `Dcc(weights: \"fov9.safetensors\", fov: 9)` or `Dcc(communication: Broadcast)`",
             )
         })?;
-        let fov = settings.fov.unwrap_or(scene.fov);
-        if fov != scene.fov {
-            return Err(scene.error(
-                "policy",
-                format!("Dcc(fov: {fov}) but the scene's fov is {}", scene.fov),
+        let fov = settings.fov.unwrap_or(context.fov);
+        if fov != context.fov {
+            return Err(PolicyRefusal::new(
+                format!("Dcc(fov: {fov}) but the scene's fov is {}", context.fov),
                 format!(
                     "set the scene's `fov: {fov}`, or drop `fov` from Dcc(...) to use the scene's"
                 ),
             ));
         }
         if !(0.0..=1.0).contains(&settings.epsilon) {
-            return Err(scene.error(
-                "policy",
+            return Err(PolicyRefusal::new(
                 format!("Dcc(epsilon: {}) is not a probability", settings.epsilon),
                 "use a value between 0 and 1",
             ));
         }
         let path = match &settings.weights {
-            Some(w) => scene.resolve_path(w),
+            Some(w) => context.resolve_path(w),
             None => default_weights_path(fov),
         };
         if settings.weights.is_none() && !path.exists() {
-            return Err(scene.error(
-                "policy",
-                format!("no DCC weights are shipped for fov {fov} yet (looked for {})", path.display()),
+            return Err(PolicyRefusal::new(
+                format!(
+                    "no DCC weights are shipped for fov {fov} yet (looked for {})",
+                    path.display()
+                ),
                 format!(
                     "train them (the training issue, docs/dcc.md), or write `Dcc(weights: \"path/to/fov{fov}.safetensors\")`; \
                      for a smoke test create random ones with \
@@ -144,16 +148,13 @@ impl PolicyFactory for DccPolicy {
             ));
         }
         let network = load_network(&path, fov).map_err(|e| {
-            scene.error(
-                "policy",
-                e.to_string(),
-                "see docs/dcc.md for the weight format",
-            )
+            PolicyRefusal::new(e.to_string(), "see docs/dcc.md for the weight format")
         })?;
         Ok(Box::new(DccPlugin {
             network,
             scope: settings.communication,
             epsilon: settings.epsilon,
+            role: DccRole::Acts,
         }))
     }
 }
@@ -168,12 +169,35 @@ impl Default for HiddenState {
     }
 }
 
+/// Whether the network's choices become the agents' actions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum DccRole {
+    /// The (ε-)greedy actions of the network are written to [`Actions`] (the `Dcc` policy).
+    #[default]
+    Acts,
+    /// The network runs beside another policy that writes the actions (training on an
+    /// expert's episodes): it still selects requests, communicates, computes Q-values and
+    /// carries the GRU states from tick to tick, but never touches [`Actions`].
+    Observes,
+}
+
+/// The DCC systems' sets, for plugins that order their own systems against them (a DAgger
+/// trainer keeps the expert's actions before [`DccSystems::Act`] overwrites them).
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum DccSystems {
+    /// `run_decision_causal_unit` (Talk).
+    Communicate,
+    /// `choose_dcc_actions` or `observe_dcc_step` (Decide).
+    Act,
+}
+
 /// Adds the DCC systems.
 ///
 /// | system | responsibility |
 /// |---|---|
 /// | `run_decision_causal_unit` | encoder + GRU over agents and counterfactual copies, request pairs, message rounds (Talk) |
-/// | `choose_dcc_actions` | Q-values → greedy / ε-greedy action, hidden state back to the agents (Decide) |
+/// | `choose_dcc_actions` | Q-values → greedy / ε-greedy action, hidden state back to the agents (Decide, role `Acts`) |
+/// | `observe_dcc_step` | Q-values and hidden state back to the agents, actions left to another policy (Decide, role `Observes`) |
 pub struct DccPlugin {
     /// The network.
     pub network: Arc<DccNetwork>,
@@ -181,6 +205,8 @@ pub struct DccPlugin {
     pub scope: CommunicationScope,
     /// Exploration probability.
     pub epsilon: f32,
+    /// Whether the network's choices are the actions.
+    pub role: DccRole,
 }
 
 /// The policy's state between Talk and Decide, and its outputs of the last tick.
@@ -206,9 +232,29 @@ impl DccRuntime {
         &self.buffers.q
     }
 
+    /// The greedy action index of every agent in the last tick (before exploration).
+    pub fn greedy(&self) -> &[u8] {
+        &self.buffers.greedy
+    }
+
     /// The request pairs (i, j) of the last tick.
     pub fn pairs(&self) -> &[(u32, u32)] {
         &self.buffers.pairs
+    }
+
+    /// `[agents × 256]` GRU states that entered the last tick (zeros at episode start).
+    pub fn hidden_in(&self) -> &[f32] {
+        &self.hidden_in
+    }
+
+    /// `[agents × 256]` GRU states that left the last tick (after communication).
+    pub fn hidden_out(&self) -> &[f32] {
+        &self.buffers.hidden
+    }
+
+    /// Every agent's previous action as the last tick saw it (`None` at episode start).
+    pub fn last_actions(&self) -> &[Option<Action>] {
+        &self.last_actions
     }
 
     /// Observations encoded in the last tick (agents plus counterfactual copies).
@@ -227,6 +273,7 @@ impl Plugin for DccPlugin {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
         let seed = sim.scene().seed;
         let n = sim.instance().agents.starts.len();
+        sim.enable_observations();
         let world = sim.world_mut();
         if world.get_resource::<CommunicationLog>().is_none() {
             world.insert_resource(CommunicationLog::default());
@@ -241,7 +288,10 @@ impl Plugin for DccPlugin {
         sim.insert_resource(DccRuntime {
             network: self.network.clone(),
             scope: self.scope,
-            epsilon: self.epsilon,
+            epsilon: match self.role {
+                DccRole::Acts => self.epsilon,
+                DccRole::Observes => 0.0,
+            },
             explore: (0..n)
                 .map(|i| stream(seed, "dcc.explore", i as u64))
                 .collect(),
@@ -249,8 +299,19 @@ impl Plugin for DccPlugin {
             last_actions: Vec::new(),
             buffers: DccBuffers::default(),
         });
-        sim.add_systems(SimSystems::Talk, run_decision_causal_unit);
-        sim.add_systems(SimSystems::Decide, choose_dcc_actions);
+        sim.add_systems(
+            SimSystems::Talk,
+            run_decision_causal_unit.in_set(DccSystems::Communicate),
+        );
+        match self.role {
+            DccRole::Acts => sim.add_systems(
+                SimSystems::Decide,
+                choose_dcc_actions.in_set(DccSystems::Act),
+            ),
+            DccRole::Observes => {
+                sim.add_systems(SimSystems::Decide, observe_dcc_step.in_set(DccSystems::Act))
+            }
+        };
         Ok(())
     }
 
@@ -299,15 +360,26 @@ pub fn run_decision_causal_unit(
     rt.network.communicate(&index.positions, &mut rt.buffers);
 }
 
-/// Decide: Q-values of the communicated hidden states, the greedy action (or with
-/// probability ε a uniformly random one), and the hidden states back onto the agents.
+/// Q-values of the communicated hidden states, and the hidden states back onto the agents.
+fn finish_step(rt: &mut DccRuntime, agents: &mut Query<(&AgentId, &mut HiddenState)>) {
+    rt.network.q_values(&mut rt.buffers);
+    for (id, mut hidden) in agents.iter_mut() {
+        let i = id.0 as usize;
+        hidden
+            .0
+            .copy_from_slice(&rt.buffers.hidden[i * HIDDEN..(i + 1) * HIDDEN]);
+    }
+}
+
+/// Decide (role `Acts`): Q-values of the communicated hidden states, the greedy action (or
+/// with probability ε a uniformly random one), and the hidden states back onto the agents.
 pub fn choose_dcc_actions(
     mut runtime: ResMut<DccRuntime>,
     mut actions: ResMut<Actions>,
     mut agents: Query<(&AgentId, &mut HiddenState)>,
 ) {
     let rt = &mut *runtime;
-    rt.network.q_values(&mut rt.buffers);
+    finish_step(rt, &mut agents);
     for (i, &g) in rt.buffers.greedy.iter().enumerate() {
         let mut a = g as usize;
         if rt.epsilon > 0.0 {
@@ -318,10 +390,13 @@ pub fn choose_dcc_actions(
         }
         actions.0[i] = Action::from_index(a).expect("five actions");
     }
-    for (id, mut hidden) in &mut agents {
-        let i = id.0 as usize;
-        hidden
-            .0
-            .copy_from_slice(&rt.buffers.hidden[i * HIDDEN..(i + 1) * HIDDEN]);
-    }
+}
+
+/// Decide (role `Observes`): Q-values and the hidden states back onto the agents; another
+/// policy writes the actions.
+pub fn observe_dcc_step(
+    mut runtime: ResMut<DccRuntime>,
+    mut agents: Query<(&AgentId, &mut HiddenState)>,
+) {
+    finish_step(&mut runtime, &mut agents);
 }

@@ -6,6 +6,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
+use panofleet_engine::fov::Fov;
 use panofleet_engine::rng::stream;
 use rand::RngExt;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
@@ -34,14 +35,6 @@ pub enum WeightsError {
         file: PathBuf,
         /// The parser's complaint.
         message: String,
-    },
-    /// The window size is not one the network supports.
-    #[error(
-        "fov {fov} is not supported: the window side must be odd and at least 3 (3, 5, 7, 9, 11, …)"
-    )]
-    Fov {
-        /// The requested window side.
-        fov: u32,
     },
     /// The file was written for another window size.
     #[error(
@@ -120,7 +113,7 @@ pub struct DccWeights {
 
 impl DccWeights {
     /// Reads and checks a safetensors file for window side `fov`. Extra tensors are ignored.
-    pub fn load(path: &Path, fov: u32) -> Result<Self, WeightsError> {
+    pub fn load(path: &Path, fov: Fov) -> Result<Self, WeightsError> {
         let bytes = std::fs::read(path).map_err(|source| WeightsError::Read {
             file: path.to_path_buf(),
             source,
@@ -130,8 +123,8 @@ impl DccWeights {
     }
 
     /// Parses and checks safetensors bytes; `file` names them in errors.
-    pub fn from_bytes(bytes: &[u8], fov: u32, file: &Path) -> Result<Self, WeightsError> {
-        let architecture = DccArchitecture::for_fov(fov).ok_or(WeightsError::Fov { fov })?;
+    pub fn from_bytes(bytes: &[u8], fov: Fov, file: &Path) -> Result<Self, WeightsError> {
+        let architecture = DccArchitecture::for_fov(fov);
         let st = SafeTensors::deserialize(bytes).map_err(|e| WeightsError::Format {
             file: file.to_path_buf(),
             message: e.to_string(),
@@ -148,7 +141,7 @@ impl DccWeights {
             if (side * side) as usize == cells {
                 return Err(WeightsError::FovMismatch {
                     file: file.to_path_buf(),
-                    expected: fov,
+                    expected: fov.side(),
                     found: side,
                     tensor: probe.into(),
                     shape: t.shape().to_vec(),
@@ -161,7 +154,7 @@ impl DccWeights {
                 file: file.to_path_buf(),
                 tensor: name.clone(),
                 shape: shape.clone(),
-                fov,
+                fov: fov.side(),
             })?;
             if t.dtype() != Dtype::F32 {
                 return Err(WeightsError::Dtype {
@@ -176,7 +169,7 @@ impl DccWeights {
                     tensor: name,
                     expected: shape,
                     found: t.shape().to_vec(),
-                    fov,
+                    fov: fov.side(),
                 });
             }
             let values: Vec<f32> = t
@@ -196,8 +189,8 @@ impl DccWeights {
     /// (`seed`, `"dcc.init"`, tensor index) with PyTorch's default schemes: convolution and
     /// linear weights and biases U(−1/√fan_in, 1/√fan_in), GRU tensors U(−1/√H, 1/√H),
     /// LayerNorm weight 1 and bias 0.
-    pub fn random(fov: u32, seed: u64) -> Result<Self, WeightsError> {
-        let architecture = DccArchitecture::for_fov(fov).ok_or(WeightsError::Fov { fov })?;
+    pub fn random(fov: Fov, seed: u64) -> Self {
+        let architecture = DccArchitecture::for_fov(fov);
         let mut tensors = BTreeMap::new();
         let specs = architecture.tensor_specs();
         let fan_in: HashMap<String, usize> = specs
@@ -226,10 +219,10 @@ impl DccWeights {
             };
             tensors.insert(name.clone(), values);
         }
-        Ok(Self {
+        Self {
             architecture,
             tensors,
-        })
+        }
     }
 
     /// The architecture these weights are for.
@@ -303,20 +296,24 @@ impl DccWeights {
 mod tests {
     use super::*;
 
+    fn fov(l: u32) -> Fov {
+        Fov::new(l).unwrap()
+    }
+
     #[test]
     fn random_weights_round_trip_through_safetensors_bytes() {
-        let w = DccWeights::random(5, 3).unwrap();
+        let w = DccWeights::random(fov(5), 3);
         let bytes = w.to_bytes().unwrap();
-        let back = DccWeights::from_bytes(&bytes, 5, Path::new("mem")).unwrap();
+        let back = DccWeights::from_bytes(&bytes, fov(5), Path::new("mem")).unwrap();
         assert_eq!(w.tensors(), back.tensors());
-        assert_eq!(DccWeights::random(5, 3).unwrap().tensors(), w.tensors());
-        assert_ne!(DccWeights::random(5, 4).unwrap().tensors(), w.tensors());
+        assert_eq!(DccWeights::random(fov(5), 3).tensors(), w.tensors());
+        assert_ne!(DccWeights::random(fov(5), 4).tensors(), w.tensors());
     }
 
     #[test]
     fn weights_for_another_fov_are_refused_naming_both() {
-        let bytes = DccWeights::random(5, 0).unwrap().to_bytes().unwrap();
-        let e = DccWeights::from_bytes(&bytes, 9, Path::new("w.safetensors")).unwrap_err();
+        let bytes = DccWeights::random(fov(5), 0).to_bytes().unwrap();
+        let e = DccWeights::from_bytes(&bytes, fov(9), Path::new("w.safetensors")).unwrap_err();
         let msg = e.to_string();
         assert!(
             matches!(
@@ -337,28 +334,20 @@ mod tests {
 
     #[test]
     fn a_missing_tensor_and_a_wrong_shape_are_named() {
-        let mut w = DccWeights::random(3, 0).unwrap();
+        let mut w = DccWeights::random(fov(3), 0);
         w.tensors.remove("adv.bias");
         let bytes = w.to_bytes_unchecked();
-        let e = DccWeights::from_bytes(&bytes, 3, Path::new("x")).unwrap_err();
+        let e = DccWeights::from_bytes(&bytes, fov(3), Path::new("x")).unwrap_err();
         assert!(e.to_string().contains("`adv.bias`"), "{e}");
 
-        let mut w = DccWeights::random(3, 0).unwrap();
+        let mut w = DccWeights::random(fov(3), 0);
         w.tensors.insert("state.bias".into(), vec![0.0; 2]);
         let bytes = w.to_bytes_unchecked();
-        let e = DccWeights::from_bytes(&bytes, 3, Path::new("x")).unwrap_err();
+        let e = DccWeights::from_bytes(&bytes, fov(3), Path::new("x")).unwrap_err();
         assert!(
             matches!(e, WeightsError::Shape { ref tensor, .. } if tensor == "state.bias"),
             "{e}"
         );
-    }
-
-    #[test]
-    fn an_even_fov_is_refused() {
-        assert!(matches!(
-            DccWeights::random(4, 0),
-            Err(WeightsError::Fov { fov: 4 })
-        ));
     }
 
     impl DccWeights {

@@ -34,12 +34,16 @@ impl PolicyFactory for GreedyPolicy {
         "step along a shortest path; wait when the next cell is taken"
     }
 
-    fn plugin(&self, spec: &PolicySpec, scene: &Scene) -> Result<Box<dyn Plugin>, SceneError> {
+    fn plugin(
+        &self,
+        spec: &PolicySpec,
+        _context: &PolicyContext,
+    ) -> Result<Box<dyn Plugin>, PolicyRefusal> {
         let settings: GreedySettings = spec.settings().map_err(|e| {
-            scene.error(
-                "policy",
-                format!("bad Greedy settings: {}", e.code),
-                "write `Greedy()` or `Greedy(wait_when_taken: false)`",
+            PolicyRefusal::bad_settings(
+                "Greedy",
+                &e,
+                "`Greedy()` or `Greedy(wait_when_taken: false)`",
             )
         })?;
         Ok(Box::new(GreedyPlugin { settings }))

@@ -11,6 +11,7 @@
 //! [`LacamReport`]. When the agents are not where the plan says (an obstacle moved, another
 //! system moved an agent) it plans again from where they are.
 
+pub mod plan;
 pub mod refine;
 pub mod search;
 
@@ -21,8 +22,9 @@ use panofleet_engine::prelude::*;
 use panofleet_pibt::{GridGraph, PibtStepper, PlanningProblem};
 use serde::{Deserialize, Serialize};
 
+pub use plan::{Plan, edge_cost};
 pub use refine::{RefineConfig, RefineStats, refine};
-pub use search::{Plan, SearchConfig, SearchOutcome, StopReason, solve};
+pub use search::{SearchConfig, SearchOutcome, StopReason, solve};
 
 /// Settings as written in a scene: `policy: Lacam()`, every field optional.
 #[derive(Deserialize, Debug, Clone, Copy, PartialEq)]
@@ -130,19 +132,23 @@ impl PolicyFactory for LacamPolicy {
         "LaCAM/LaCAM* whole-instance plan (PIBT generator), replayed tick by tick"
     }
 
-    fn plugin(&self, spec: &PolicySpec, scene: &Scene) -> Result<Box<dyn Plugin>, SceneError> {
+    fn plugin(
+        &self,
+        spec: &PolicySpec,
+        _context: &PolicyContext,
+    ) -> Result<Box<dyn Plugin>, PolicyRefusal> {
         let options = ron::Options::default()
             .with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
         let settings: LacamSettings = options.from_str(&spec.ron).map_err(|e| {
-            scene.error(
-                "policy",
-                format!("bad Lacam settings: {}", e.code),
-                "write `Lacam()` or e.g. `Lacam(refine: true, iterations: 200000, refine_iterations: 2000, lns_iterations: 300, lns_group: 8, time_limit: 2.0, swap: true, memory_limit_mb: 512)`",
+            PolicyRefusal::bad_settings(
+                "Lacam",
+                &e,
+                "`Lacam()` or e.g. `Lacam(refine: true, iterations: 200000, refine_iterations: 2000, lns_iterations: 300, lns_group: 8, time_limit: 2.0, swap: true, memory_limit_mb: 512)`",
             )
         })?;
         settings
             .check()
-            .map_err(|(message, fix)| scene.error("policy", message, fix))?;
+            .map_err(|(message, fix)| PolicyRefusal::new(message, fix))?;
         Ok(Box::new(LacamPlugin { settings }))
     }
 }

@@ -14,7 +14,7 @@ use panofleet_engine::rng::StreamRng;
 use panofleet_pibt::{NONE, PlanningProblem};
 use rand::RngExt;
 
-use crate::search::Plan;
+use crate::plan::Plan;
 
 /// Limits of the refinement.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -41,13 +41,13 @@ impl PolicyFactory for PibtPolicy {
         "priority inheritance with backtracking, one configuration per tick"
     }
 
-    fn plugin(&self, spec: &PolicySpec, scene: &Scene) -> Result<Box<dyn Plugin>, SceneError> {
+    fn plugin(
+        &self,
+        spec: &PolicySpec,
+        _context: &PolicyContext,
+    ) -> Result<Box<dyn Plugin>, PolicyRefusal> {
         let settings: PibtSettings = spec.settings().map_err(|e| {
-            scene.error(
-                "policy",
-                format!("bad Pibt settings: {}", e.code),
-                "write `Pibt()` or `Pibt(swap: true)`",
-            )
+            PolicyRefusal::bad_settings("Pibt", &e, "`Pibt()` or `Pibt(swap: true)`")
         })?;
         Ok(Box::new(PibtPlugin { settings }))
     }

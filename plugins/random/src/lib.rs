@@ -29,13 +29,13 @@ impl PolicyFactory for RandomPolicy {
         "uniformly random actions from seeded per-agent streams"
     }
 
-    fn plugin(&self, spec: &PolicySpec, scene: &Scene) -> Result<Box<dyn Plugin>, SceneError> {
+    fn plugin(
+        &self,
+        spec: &PolicySpec,
+        _context: &PolicyContext,
+    ) -> Result<Box<dyn Plugin>, PolicyRefusal> {
         let settings: RandomSettings = spec.settings().map_err(|e| {
-            scene.error(
-                "policy",
-                format!("bad Random settings: {}", e.code),
-                "write `Random()` or `Random(observe: true)`",
-            )
+            PolicyRefusal::bad_settings("Random", &e, "`Random()` or `Random(observe: true)`")
         })?;
         Ok(Box::new(RandomPlugin { settings }))
     }

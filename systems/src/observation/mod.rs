@@ -10,14 +10,11 @@ use std::sync::Arc;
 use bevy_ecs::prelude::*;
 use panofleet_engine::prelude::*;
 
-/// Observation channels, in buffer order.
-pub const CHANNELS: usize = 6;
-
 /// The observation buffer and the neighbour lists, by agent id.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct Observations {
     /// Window side l.
-    pub fov: u32,
+    pub fov: Fov,
     /// Agents × 6 × l × l values in {0, 1}, row-major per channel.
     pub data: Vec<f32>,
     /// Neighbour list of agent i: `neighbours[offsets[i]..offsets[i + 1]]`, ascending ids.
@@ -33,7 +30,7 @@ pub struct Observations {
 impl Observations {
     /// Values per agent (6 × l × l).
     pub fn agent_len(&self) -> usize {
-        CHANNELS * (self.fov * self.fov) as usize
+        self.fov.observation_len()
     }
 
     /// Agent `i`'s observation.
@@ -173,7 +170,7 @@ impl PaddedPlanes {
 /// The observation buffer for explicit inputs (also used by tests and training data tools).
 #[allow(clippy::too_many_arguments)]
 pub fn fill_observations(
-    fov: u32,
+    fov: Fov,
     boundary: Boundary,
     map: &GridMap,
     grid_version: u64,
@@ -183,8 +180,8 @@ pub fn fill_observations(
     obs: &mut Observations,
 ) {
     let n = index.len();
-    let l = fov as usize;
-    let per_agent = CHANNELS * l * l;
+    let l = fov.side() as usize;
+    let per_agent = fov.observation_len();
     let slots = l * l - 1;
     obs.fov = fov;
     obs.data.resize(n * per_agent, 0.0);

@@ -60,7 +60,7 @@ pub fn draw(
     map: &GridMap,
     positions: &[Cell],
     goals: &[Cell],
-    fov: u32,
+    fov: Fov,
     style: TopdownStyle,
 ) -> RgbImage {
     let s = style.cell_px;
@@ -82,7 +82,7 @@ pub fn draw(
             }
         }
     }
-    let r = (fov / 2) as i32;
+    let r = fov.radius();
     if style.fov_windows {
         for (i, p) in positions.iter().enumerate() {
             for dr in -r..=r {

@@ -9,10 +9,11 @@ pub mod kinematics;
 pub mod noise;
 
 use bevy_ecs::prelude::*;
-use panofleet_engine::imu::{Imu, ImuId, MountTargets, SensorKind};
+use panofleet_engine::imu::{Imu, ImuId, SensorKind};
 use panofleet_engine::motion::MotionSegment;
 use panofleet_engine::prelude::*;
 use panofleet_engine::rng::stream;
+use panofleet_engine::scene::MountTargets;
 
 pub use interpolation::{ImuSynchronizer, SyncedSample, TimedReading};
 pub use kinematics::{ImuKinematics, imu_kinematics, sensor_reading};

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use panofleet::bench::{self, BenchConfig, Suite, store};
+use panofleet::prelude::Fov;
 use panofleet::systems::metrics::EpisodeRecord;
 
 /// A fresh temporary folder for one test.
@@ -25,7 +26,7 @@ fn small_sweep(out: &Path) -> BenchConfig {
     c.agents = Some(vec![3, 6]);
     c.instances = Some((0..3).collect());
     c.policies = vec!["greedy".into(), "random".into()];
-    c.fovs = vec![3, 5];
+    c.fovs = vec![Fov::new(3).unwrap(), Fov::new(5).unwrap()];
     c.max_steps = Some(48);
     c.seed = 7;
     c.jobs = 2;

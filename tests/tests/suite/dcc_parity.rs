@@ -11,7 +11,7 @@ use panofleet::prelude::*;
 use panofleet::systems::communication::{CommunicationLog, CommunicationScope};
 use panofleet_tests::*;
 
-const FOV: u32 = 9;
+const FOV: Fov = Fov::DEFAULT;
 const CELLS: usize = 81;
 
 struct Trace {

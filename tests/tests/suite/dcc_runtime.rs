@@ -12,7 +12,9 @@ fn temp_weights(fov: u32, seed: u64) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("panofleet-dcc-test-{}", std::process::id()));
     let path = dir.join(format!("fov{fov}-seed{seed}.safetensors"));
     if !path.exists() {
-        DccWeights::random(fov, seed).unwrap().save(&path).unwrap();
+        DccWeights::random(Fov::new(fov).unwrap(), seed)
+            .save(&path)
+            .unwrap();
     }
     path
 }
@@ -66,7 +68,7 @@ fn dcc_every_fov_of_the_study_runs_as_its_own_network() {
             sim(&scene(fov, &dcc(fov, ""), 12), 1).unwrap_or_else(|e| panic!("fov {fov}: {e}"));
         s.run(4);
         let rt = s.resource::<DccRuntime>();
-        assert_eq!(rt.network().architecture().fov, fov);
+        assert_eq!(rt.network().architecture().fov.side(), fov);
         assert_eq!(
             rt.network().architecture().conv_channels.len(),
             ((fov - 1) / 2) as usize

@@ -12,7 +12,10 @@ fn golden_env_traces_reproduce_exactly() {
     for file in files {
         let trace = read_json(&file);
         let steps = trace["steps"].as_array().unwrap();
-        let mut sim = scripted_sim(scene_for_trace(&trace, 3, Boundary::Free), 1);
+        let mut sim = scripted_sim(
+            scene_for_trace(&trace, Fov::new(3).unwrap(), Boundary::Free),
+            1,
+        );
         sim.world_mut().resource_mut::<Script>().ticks =
             steps.iter().map(|s| actions(&s["actions"])).collect();
         for (t, step) in steps.iter().enumerate() {

@@ -32,7 +32,7 @@ fn golden_dcc_observations_match_at_every_step() {
         let trace = read_json(&file);
         let steps = trace["steps"].as_array().unwrap();
         for threads in [1, 2] {
-            let scene = scene_for_trace(&trace, 9, Boundary::Free);
+            let scene = scene_for_trace(&trace, Fov::DEFAULT, Boundary::Free);
             let mut sim = Sim::builder(scene)
                 .add_plugins(DefaultPlugins)
                 .add_plugin(ScriptedPolicies)

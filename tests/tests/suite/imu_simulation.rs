@@ -111,7 +111,7 @@ fn integrate(synced: &[SyncedSample], start: &ImuTruth, gravity: f64) -> Vec<(i6
 fn integration_error(rate: u32, imu: usize) -> (f64, f64, f64, f64) {
     // An IMU off the rotation centre (lever arm), turned on the body, noise off.
     let imus = "(preset: Ideal, noise: false, gyro: (rate: RATE), accel: (rate: RATE), \
-                mag: (rate: RATE), mount: (offset: (0.2, -0.1, 0.6), yaw: 0.5))"
+                mag: (rate: RATE), mount: (offset: (0.2, -0.1, 0.6), yaw_deg: 30.0))"
         .replace("RATE", &rate.to_string());
     let text = scene(&imus, "DifferentialDrive", TWO_AGENTS);
     let rec = record(&text, 1, 12);

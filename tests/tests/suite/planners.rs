@@ -44,7 +44,7 @@ fn scene(instance: &Instance, policy: &str, max_steps: u32) -> Scene {
     );
     scene.max_steps = max_steps;
     scene.physics.enabled = false;
-    scene.fov = 3;
+    scene.fov = Fov::new(3).unwrap();
     scene
 }
 

@@ -59,7 +59,7 @@ fn unknown_policy_lists_the_known_ones() {
 #[test]
 fn even_fov_is_rejected() {
     let e = error_of(&GOOD.replace("fov: 3", "fov: 4"));
-    assert_names(&e, "13:5", &["`fov`", "odd"]);
+    assert_names(&e, "13:10", &["`fov`", "odd"]);
 }
 
 #[test]

@@ -27,7 +27,7 @@ fn random_actions_never_break_the_rules() {
             },
             PolicySpec::parse("Scripted()").unwrap(),
         );
-        scene.fov = 3;
+        scene.fov = Fov::new(3).unwrap();
         scene.physics.enabled = false;
         scene.max_steps = 60;
         let mut sim = scripted_sim(scene, 1);

@@ -43,6 +43,7 @@ fn train_without_the_learner_says_how_to_build_it() {
 fn every_shipped_fov_has_weights_the_dcc_policy_loads() {
     for fov in [3, 5, 7, 9, 11] {
         let path = repo().join(format!("plugins/dcc/weights/fov{fov}.safetensors"));
-        panofleet_dcc::DccWeights::load(&path, fov).unwrap_or_else(|e| panic!("{e}"));
+        panofleet_dcc::DccWeights::load(&path, panofleet::prelude::Fov::new(fov).unwrap())
+            .unwrap_or_else(|e| panic!("{e}"));
     }
 }

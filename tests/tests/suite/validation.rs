@@ -267,7 +267,7 @@ fn finished_episode_is_validated_from_its_trajectory_log() {
         instance.clone(),
         PolicySpec::parse("Lacam()").unwrap(),
     );
-    scene.fov = 3;
+    scene.fov = Fov::new(3).unwrap();
     scene.physics.enabled = false;
     let mut sim = panofleet::testkit::build(scene.clone(), 1).unwrap();
     assert_eq!(

@@ -1,0 +1,559 @@
+//! The scene-file form of a camera (`cameras: [...]`): mount, optical centre, kind (ERP with
+//! its views, or pinhole), schedule and operator, in degrees and metres; checked when the
+//! scene loads ([`validate_cameras`]) and resolved against the map into the
+//! [`CameraSetup`]s the capture plugin spawns ([`resolve_cameras`]).
+
+use glam::Vec2;
+use serde::Deserialize;
+
+use super::{Scene, SceneError};
+use crate::camera::{
+    Camera360, CameraId, CameraName, CameraOperator, CameraSetup, CaptureSchedule,
+    PerspectiveCamera, ViewSpec,
+};
+use crate::components::{MountPose, Pose};
+use crate::grid::GridMap;
+use crate::resources::WorldConfig;
+
+/// A camera as written in a scene's `cameras` list.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// Name in outputs (default `cam<i>`).
+    #[serde(default)]
+    pub name: Option<String>,
+    /// What carries it: `Agent(3)` or `Stand(x: 2.5, y: 1.5)`.
+    pub mount: CameraMount,
+    /// Height of the optical centre above the floor, metres.
+    #[serde(default = "spec_defaults::height")]
+    pub height: f32,
+    /// Offset along the carrier's forward axis, metres.
+    #[serde(default)]
+    pub forward: f32,
+    /// Offset along the carrier's left axis, metres.
+    #[serde(default)]
+    pub left: f32,
+    /// Yaw from the carrier's heading, degrees, counter-clockwise (+90 faces left).
+    #[serde(default)]
+    pub mount_yaw_deg: f32,
+    /// The camera itself.
+    #[serde(default)]
+    pub kind: CameraKindSpec,
+    /// When it captures.
+    #[serde(default)]
+    pub every: ScheduleSpec,
+    /// A camera operator standing beside the camera (label `operator`).
+    #[serde(default)]
+    pub operator: Option<OperatorSpec>,
+}
+
+mod spec_defaults {
+    pub fn height() -> f32 {
+        1.0
+    }
+    pub fn erp_width() -> u32 {
+        1920
+    }
+    pub fn erp_height() -> u32 {
+        960
+    }
+    pub fn view_size() -> u32 {
+        512
+    }
+    pub fn view_fov() -> f32 {
+        90.0
+    }
+    pub fn phone_fov() -> f32 {
+        72.0
+    }
+    pub fn phone_width() -> u32 {
+        640
+    }
+    pub fn phone_height() -> u32 {
+        480
+    }
+    pub fn operator_distance() -> f32 {
+        0.5
+    }
+    pub fn operator_bearing() -> f32 {
+        180.0
+    }
+    pub fn operator_height() -> f32 {
+        1.7
+    }
+    pub fn operator_radius() -> f32 {
+        0.22
+    }
+}
+
+/// What carries a camera.
+#[derive(Clone, Debug, Deserialize)]
+pub enum CameraMount {
+    /// The agent with this index (scene order); the camera moves with it.
+    Agent(u32),
+    /// A fixed stand (tripod) at (x, y) metres, facing `heading_deg` (counter-clockwise
+    /// from +x).
+    Stand {
+        /// x, metres.
+        x: f32,
+        /// y, metres.
+        y: f32,
+        /// Heading, degrees.
+        #[serde(default)]
+        heading_deg: f32,
+    },
+}
+
+/// The kind of camera.
+#[derive(Clone, Debug, Deserialize)]
+pub enum CameraKindSpec {
+    /// A 360° camera (ERP frames) and the perspective views cut from them.
+    Erp {
+        /// ERP width, pixels.
+        #[serde(default = "spec_defaults::erp_width")]
+        width: u32,
+        /// ERP height, pixels.
+        #[serde(default = "spec_defaults::erp_height")]
+        height: u32,
+        /// Which views.
+        #[serde(default)]
+        views: ViewsSpec,
+        /// Side of the square `Four`/`Six` views, pixels.
+        #[serde(default = "spec_defaults::view_size")]
+        view_size: u32,
+        /// Field of view of the `Four`/`Six` views, degrees.
+        #[serde(default = "spec_defaults::view_fov")]
+        view_fov_deg: f32,
+    },
+    /// A level pinhole camera.
+    Perspective {
+        /// Horizontal field of view, degrees.
+        #[serde(default = "spec_defaults::phone_fov")]
+        fov_deg: f32,
+        /// Width, pixels.
+        #[serde(default = "spec_defaults::phone_width")]
+        width: u32,
+        /// Height, pixels.
+        #[serde(default = "spec_defaults::phone_height")]
+        height: u32,
+    },
+}
+
+impl Default for CameraKindSpec {
+    fn default() -> Self {
+        CameraKindSpec::Erp {
+            width: spec_defaults::erp_width(),
+            height: spec_defaults::erp_height(),
+            views: ViewsSpec::Four,
+            view_size: spec_defaults::view_size(),
+            view_fov_deg: spec_defaults::view_fov(),
+        }
+    }
+}
+
+/// Which perspective views are cut from each ERP frame.
+#[derive(Clone, Debug, Deserialize, Default)]
+pub enum ViewsSpec {
+    /// No views: ERP frames only.
+    None,
+    /// Front, right, back, left (the thesis).
+    #[default]
+    Four,
+    /// The four plus up and down.
+    Six,
+    /// Any list.
+    Custom(Vec<ViewSpecRon>),
+}
+
+/// One custom view in a scene file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ViewSpecRon {
+    /// Name in outputs.
+    pub name: String,
+    /// Yaw, degrees clockwise from forward (+90 looks right).
+    #[serde(default)]
+    pub yaw_deg: f32,
+    /// Pitch, degrees, positive up.
+    #[serde(default)]
+    pub pitch_deg: f32,
+    /// Horizontal field of view, degrees.
+    #[serde(default = "spec_defaults::view_fov")]
+    pub fov_deg: f32,
+    /// Vertical field of view, degrees (default: square pixels).
+    #[serde(default)]
+    pub fov_v_deg: Option<f32>,
+    /// Width, pixels.
+    #[serde(default = "spec_defaults::view_size")]
+    pub width: u32,
+    /// Height, pixels.
+    #[serde(default = "spec_defaults::view_size")]
+    pub height: u32,
+}
+
+/// When a camera captures, as written in a scene.
+#[derive(Clone, Copy, Debug, Deserialize)]
+pub enum ScheduleSpec {
+    /// Every k ticks.
+    Ticks(u32),
+    /// Every d metres travelled.
+    Metres(f32),
+    /// At a frame rate, frames per second of simulated time.
+    Hz(f64),
+}
+
+impl Default for ScheduleSpec {
+    fn default() -> Self {
+        ScheduleSpec::Ticks(1)
+    }
+}
+
+/// A camera operator in a scene file.
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OperatorSpec {
+    /// Horizontal distance from the camera to the body's axis, metres.
+    #[serde(default = "spec_defaults::operator_distance")]
+    pub distance: f32,
+    /// Direction of the body from the camera's forward axis, degrees counter-clockwise
+    /// (180 = behind the camera).
+    #[serde(default = "spec_defaults::operator_bearing")]
+    pub bearing_deg: f32,
+    /// Standing height, metres.
+    #[serde(default = "spec_defaults::operator_height")]
+    pub height: f32,
+    /// Torso radius, metres.
+    #[serde(default = "spec_defaults::operator_radius")]
+    pub radius: f32,
+}
+
+fn positive_size(
+    scene: &Scene,
+    field: &str,
+    w: u32,
+    h: u32,
+    min: u32,
+    max: u32,
+) -> Result<(), SceneError> {
+    if w < min || h < min || w > max || h > max {
+        return Err(scene.error(
+            field,
+            format!("image size {w}x{h} is outside {min}..={max} pixels per side"),
+            "use e.g. width: 1920, height: 960 for an ERP or 640x480 for a perspective camera",
+        ));
+    }
+    Ok(())
+}
+
+fn fov_ok(scene: &Scene, field: &str, deg: f32) -> Result<f32, SceneError> {
+    if !(deg > 1.0 && deg < 179.0) {
+        return Err(scene.error(
+            field,
+            format!("a pinhole field of view must be in (1, 179) degrees, found {deg}"),
+            "use e.g. 90 for cube-map views or 72 for a phone camera",
+        ));
+    }
+    Ok(deg.to_radians())
+}
+
+impl CameraSpec {
+    /// Checks everything about camera `i` of `scene` that does not need the map (name, optical
+    /// centre, kind, views, schedule, operator) and resolves it; the mount's carrier is left
+    /// for [`CameraSpec::resolve`]. Errors point at the field, e.g. `cameras[1].every`.
+    fn check(&self, i: usize, scene: &Scene) -> Result<CameraSetup, SceneError> {
+        let f = |name: &str| format!("cameras[{i}].{name}");
+        let name = self.name.clone().unwrap_or_else(|| format!("cam{i}"));
+        if name.is_empty()
+            || !name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            return Err(scene.error(
+                &f("name"),
+                format!("camera name {name:?} is not usable as a folder name"),
+                "use letters, digits, '-' and '_' only",
+            ));
+        }
+        if !(self.height > 0.0 && self.height < scene.room_height) {
+            return Err(scene.error(
+                &f("height"),
+                format!(
+                    "the camera must be between the floor and the ceiling (0, {}) metres, found {}",
+                    scene.room_height, self.height
+                ),
+                "use e.g. height: 1.0",
+            ));
+        }
+        for (field, v) in [
+            ("forward", self.forward),
+            ("left", self.left),
+            ("mount_yaw_deg", self.mount_yaw_deg),
+        ] {
+            if !v.is_finite() {
+                return Err(scene.error(&f(field), "must be a finite number", "use e.g. 0.0"));
+            }
+        }
+        let (erp, perspective) = match &self.kind {
+            CameraKindSpec::Erp {
+                width,
+                height,
+                views,
+                view_size,
+                view_fov_deg,
+            } => {
+                positive_size(scene, &f("kind"), *width, *height, 8, 16384)?;
+                let views = match views {
+                    ViewsSpec::None => Vec::new(),
+                    ViewsSpec::Four | ViewsSpec::Six => {
+                        positive_size(
+                            scene,
+                            &f("kind.view_size"),
+                            *view_size,
+                            *view_size,
+                            2,
+                            8192,
+                        )?;
+                        let fov = fov_ok(scene, &f("kind.view_fov_deg"), *view_fov_deg)?;
+                        if matches!(views, ViewsSpec::Four) {
+                            ViewSpec::four(*view_size, fov)
+                        } else {
+                            ViewSpec::six(*view_size, fov)
+                        }
+                    }
+                    ViewsSpec::Custom(list) => {
+                        let mut out: Vec<ViewSpec> = Vec::new();
+                        for (j, v) in list.iter().enumerate() {
+                            let vf = |n: &str| format!("cameras[{i}].kind.views[{j}].{n}");
+                            if out.iter().any(|o| o.name == v.name)
+                                || v.name.is_empty()
+                                || !v
+                                    .name
+                                    .chars()
+                                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+                            {
+                                return Err(scene.error(
+                                    &vf("name"),
+                                    format!(
+                                        "view name {:?} is empty, repeated or not a file name",
+                                        v.name
+                                    ),
+                                    "give every view its own name of letters, digits, '-' or '_'",
+                                ));
+                            }
+                            positive_size(scene, &vf("width"), v.width, v.height, 2, 8192)?;
+                            let fov_h = fov_ok(scene, &vf("fov_deg"), v.fov_deg)?;
+                            let fov_v = match v.fov_v_deg {
+                                Some(d) => fov_ok(scene, &vf("fov_v_deg"), d)?,
+                                None => {
+                                    let fx = (v.width as f32 - 1.0) / (2.0 * (fov_h / 2.0).tan());
+                                    2.0 * ((v.height as f32 - 1.0) / (2.0 * fx)).atan()
+                                }
+                            };
+                            if v.pitch_deg.is_nan()
+                                || v.pitch_deg.abs() > 90.0
+                                || !v.yaw_deg.is_finite()
+                            {
+                                return Err(scene.error(
+                                    &vf("pitch_deg"),
+                                    "yaw must be finite and pitch within [-90, 90] degrees",
+                                    "use e.g. yaw_deg: 90, pitch_deg: 0",
+                                ));
+                            }
+                            out.push(ViewSpec {
+                                name: v.name.clone(),
+                                yaw: v.yaw_deg.to_radians(),
+                                pitch: v.pitch_deg.to_radians(),
+                                fov_h,
+                                fov_v,
+                                width: v.width,
+                                height: v.height,
+                            });
+                        }
+                        out
+                    }
+                };
+                (
+                    Some(Camera360 {
+                        width: *width,
+                        height: *height,
+                        views,
+                    }),
+                    None,
+                )
+            }
+            CameraKindSpec::Perspective {
+                fov_deg,
+                width,
+                height,
+            } => {
+                positive_size(scene, &f("kind"), *width, *height, 2, 16384)?;
+                let fov_h = fov_ok(scene, &f("kind.fov_deg"), *fov_deg)?;
+                (
+                    None,
+                    Some(PerspectiveCamera {
+                        fov_h,
+                        width: *width,
+                        height: *height,
+                    }),
+                )
+            }
+        };
+        let schedule = match self.every {
+            ScheduleSpec::Ticks(k) if k >= 1 => CaptureSchedule::EveryTicks(k),
+            ScheduleSpec::Metres(d) if d > 0.0 && d.is_finite() => {
+                if matches!(self.mount, CameraMount::Stand { .. }) {
+                    return Err(scene.error(
+                        &f("every"),
+                        "a camera on a stand never moves, so Metres(…) would capture once",
+                        "use every: Ticks(1) or Hz(…) for a stand",
+                    ));
+                }
+                CaptureSchedule::EveryMetres(d)
+            }
+            ScheduleSpec::Hz(hz) if hz > 0.0 && hz.is_finite() && hz <= 1e6 => {
+                CaptureSchedule::FrameRate(hz)
+            }
+            _ => {
+                return Err(scene.error(
+                    &f("every"),
+                    "the schedule needs a positive count, distance or rate",
+                    "use Ticks(1), Metres(0.5) or Hz(30.0)",
+                ));
+            }
+        };
+        let operator = match self.operator {
+            None => None,
+            Some(o) => {
+                if !(o.distance > o.radius
+                    && o.radius > 0.0
+                    && o.height > 0.0
+                    && o.bearing_deg.is_finite())
+                {
+                    return Err(scene.error(
+                        &f("operator"),
+                        "the operator needs radius > 0, height > 0 and distance > radius (the camera must stay outside the body)",
+                        "use e.g. operator: Some((distance: 0.5, bearing_deg: 180, height: 1.7, radius: 0.22))",
+                    ));
+                }
+                let b = o.bearing_deg.to_radians();
+                Some(CameraOperator {
+                    offset: Vec2::new(b.cos(), b.sin()) * o.distance,
+                    height: o.height,
+                    radius: o.radius,
+                })
+            }
+        };
+        Ok(CameraSetup {
+            id: CameraId(i as u32),
+            name: CameraName(name),
+            agent: None,
+            stand: None,
+            mount: MountPose {
+                offset: glam::Vec3::new(self.forward, self.left, self.height),
+                yaw: self.mount_yaw_deg.to_radians(),
+            },
+            erp,
+            perspective,
+            schedule,
+            operator,
+        })
+    }
+
+    /// Resolves and checks camera `i` of `scene` with `agents` agents on `map`: the checks of
+    /// loading, then the carrier (an existing agent, or a stand on a free cell of the map).
+    pub fn resolve(
+        &self,
+        i: usize,
+        scene: &Scene,
+        agents: usize,
+        map: &GridMap,
+        world: &WorldConfig,
+    ) -> Result<CameraSetup, SceneError> {
+        let f = |name: &str| format!("cameras[{i}].{name}");
+        let mut setup = self.check(i, scene)?;
+        let (agent, stand) = match self.mount {
+            CameraMount::Agent(a) => {
+                if a as usize >= agents {
+                    return Err(scene.error(
+                        &f("mount"),
+                        format!("agent {a} does not exist (the scene has {agents} agents)"),
+                        format!("use Agent(0) … Agent({})", agents.saturating_sub(1)),
+                    ));
+                }
+                (Some(a), None)
+            }
+            CameraMount::Stand { x, y, heading_deg } => {
+                let p = Vec2::new(x, y);
+                let cell = world.cell_at(p);
+                if !map.contains(cell) || !x.is_finite() || !y.is_finite() {
+                    return Err(scene.error(
+                        &f("mount"),
+                        format!("the stand at ({x}, {y}) m is outside the map"),
+                        format!(
+                            "use 0 ≤ x < {} and 0 ≤ y < {} (metres)",
+                            map.width() as f32 * world.cell_size,
+                            map.height() as f32 * world.cell_size
+                        ),
+                    ));
+                }
+                if map.is_blocked(cell) {
+                    return Err(scene.error(
+                        &f("mount"),
+                        format!("the stand at ({x}, {y}) m is inside the blocked cell {cell}"),
+                        "move it onto a free cell",
+                    ));
+                }
+                (
+                    None,
+                    Some(Pose {
+                        position: p,
+                        heading: heading_deg.to_radians(),
+                    }),
+                )
+            }
+        };
+        setup.agent = agent;
+        setup.stand = stand;
+        Ok(setup)
+    }
+}
+
+/// Checks every camera of a scene that does not need the map, and that no two share a name;
+/// run when the scene loads.
+pub fn validate_cameras(scene: &Scene) -> Result<(), SceneError> {
+    let mut names: Vec<CameraName> = Vec::new();
+    for (i, spec) in scene.cameras.iter().enumerate() {
+        let setup = spec.check(i, scene)?;
+        if let Some(j) = names.iter().position(|n| *n == setup.name) {
+            return Err(scene.error(
+                &format!("cameras[{i}].name"),
+                format!("cameras {j} and {i} are both named {:?}", setup.name.0),
+                "give every camera its own name",
+            ));
+        }
+        names.push(setup.name);
+    }
+    Ok(())
+}
+
+/// Resolves every camera of a scene, rejecting duplicate names.
+pub fn resolve_cameras(
+    scene: &Scene,
+    agents: usize,
+    map: &GridMap,
+    world: &WorldConfig,
+) -> Result<Vec<CameraSetup>, SceneError> {
+    let mut out: Vec<CameraSetup> = Vec::new();
+    for (i, spec) in scene.cameras.iter().enumerate() {
+        let setup = spec.resolve(i, scene, agents, map, world)?;
+        if let Some(j) = out.iter().position(|o| o.name == setup.name) {
+            return Err(scene.error(
+                &format!("cameras[{i}].name"),
+                format!("cameras {j} and {i} are both named {:?}", setup.name.0),
+                "give every camera its own name",
+            ));
+        }
+        out.push(setup);
+    }
+    Ok(out)
+}

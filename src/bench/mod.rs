@@ -54,6 +54,9 @@ pub enum BenchError {
     /// A map or scenario file is malformed.
     #[error(transparent)]
     Map(#[from] panofleet_engine::map::MapError),
+    /// The output folder's manifest cannot be read or written, or is another run's.
+    #[error(transparent)]
+    Folder(#[from] panofleet_engine::io::RunFolderError),
     /// An episode's world could not be built (e.g. the policy refuses its settings).
     #[error("{episode}: {source}")]
     Episode {

@@ -5,7 +5,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use panofleet_engine::io::write_atomic;
+use panofleet_engine::io::{RunFolder, write_atomic};
 use panofleet_systems::metrics::EpisodeRecord;
 use serde::{Deserialize, Serialize};
 
@@ -41,11 +41,9 @@ pub struct SweepSettings {
     pub density: Option<f64>,
 }
 
-/// `sweep.json`.
+/// `sweep.json` (with the format tag `"panofleet bench v1"` beside these fields).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
-    /// File format tag.
-    pub format: String,
     /// Shared settings.
     pub settings: SweepSettings,
     /// Which shard of the sweep the folder holds (`None`: all of it, or a merge).
@@ -55,12 +53,13 @@ pub struct Manifest {
 impl Manifest {
     /// A manifest for these settings.
     pub fn new(settings: SweepSettings, shard: Option<Shard>) -> Self {
-        Self {
-            format: FORMAT.into(),
-            settings,
-            shard,
-        }
+        Self { settings, shard }
     }
+}
+
+/// The bench output folder `dir` as a resumable run folder.
+pub fn run_folder(dir: &Path) -> RunFolder {
+    RunFolder::new(dir, MANIFEST_FILE, FORMAT)
 }
 
 fn read_error(path: &Path, source: std::io::Error) -> BenchError {
@@ -79,35 +78,23 @@ fn write_error(path: &Path, source: std::io::Error) -> BenchError {
 
 /// Reads `dir/sweep.json`; `None` when the folder has none.
 pub fn read_manifest(dir: &Path) -> Result<Option<Manifest>, BenchError> {
-    let path = dir.join(MANIFEST_FILE);
-    let text = match std::fs::read_to_string(&path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(read_error(&path, e)),
+    let folder = run_folder(dir);
+    let Some(value) = folder.read()? else {
+        return Ok(None);
     };
-    let m: Manifest = serde_json::from_str(&text).map_err(|e| BenchError::Results {
-        path: path.clone(),
-        line: e.line(),
+    let m: Manifest = serde_json::from_value(value).map_err(|e| BenchError::Results {
+        path: folder.manifest_path().to_path_buf(),
+        line: 1,
         message: format!("not a bench manifest: {e}"),
         fix: "restore the file, or delete the folder and rerun the sweep".into(),
     })?;
-    if m.format != FORMAT {
-        return Err(BenchError::Results {
-            path,
-            line: 1,
-            message: format!("format {:?}, expected {FORMAT:?}", m.format),
-            fix: "use a folder written by this version of panofleet bench".into(),
-        });
-    }
     Ok(Some(m))
 }
 
 /// Writes `dir/sweep.json` atomically.
 pub fn write_manifest(dir: &Path, m: &Manifest) -> Result<(), BenchError> {
-    let path = dir.join(MANIFEST_FILE);
-    let text = serde_json::to_string_pretty(m).expect("manifest serialises");
-    write_atomic(&path, |w| w.write_all(format!("{text}\n").as_bytes()))
-        .map_err(|e| write_error(&path, e))
+    let value = serde_json::to_value(m).expect("manifest serialises");
+    Ok(run_folder(dir).write(value)?)
 }
 
 /// What reading an `episodes.jsonl` found.

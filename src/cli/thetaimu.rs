@@ -5,22 +5,16 @@
 //! optionally exported for Kalibr / EuRoC tools. A progress bar shows the ticks; `--resume`
 //! reuses the frames an interrupted run left on disk.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use panofleet_capture::session::fingerprint;
-use panofleet_capture::{CaptureConfig, CaptureOutbox};
-use panofleet_engine::bevy_ecs::prelude::*;
-use panofleet_engine::camera::{Camera360, CameraId, CaptureSchedule};
-use panofleet_engine::io::write_atomic;
+use panofleet_engine::io::fingerprint;
 use panofleet_engine::prelude::*;
+use panofleet_thetaimu::recording::{RecordingError, RecordingEvent, RecordingOptions, record};
+use panofleet_thetaimu::session::{Alignment, SessionError, SessionOptions};
 
 use crate::DefaultPlugins;
-use panofleet_thetaimu::session::{
-    Alignment, CameraRig, ErpFrame, SessionOptions, ThetaImuSession,
-};
 
 use super::CliError;
 
@@ -64,8 +58,6 @@ pub struct ThetaImuArgs {
     threads: usize,
 }
 
-const MANIFEST: &str = "thetaimu.json";
-
 /// Runs `panofleet thetaimu`.
 pub fn run(args: ThetaImuArgs) -> Result<(), CliError> {
     if !(args.video_start >= 0.0 && args.video_start.is_finite()) {
@@ -81,154 +73,33 @@ pub fn run(args: ThetaImuArgs) -> Result<(), CliError> {
         }
         scene.max_steps = m;
     }
-    let print = format!(
-        "{:016x}",
-        fingerprint(&[
-            scene.source.text.as_bytes(),
-            format!(
-                "{:?} {} {} {:?} {}",
-                args.agents, args.video_start, args.euroc, args.align, scene.max_steps
-            )
-            .as_bytes(),
-        ])
-    );
-    let manifest = args.out.join(MANIFEST);
-    let non_empty = std::fs::read_dir(&args.out).is_ok_and(|mut d| d.next().is_some());
-    if non_empty {
-        if !args.resume {
-            return Err(CliError::Usage(format!(
-                "{}: the output folder is not empty; choose an empty folder, or pass --resume to continue the recording written there",
-                args.out.display()
-            )));
-        }
-        let text = std::fs::read_to_string(&manifest).unwrap_or_default();
-        let m: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
-        if m["fingerprint"].as_str() != Some(print.as_str()) {
-            return Err(CliError::Usage(format!(
-                "{}: cannot resume: the recording there was made from another scene or other options (or the manifest is missing); use a new --out folder",
-                manifest.display()
-            )));
-        }
-    }
+    let fingerprint = fingerprint(&[
+        scene.source.text.as_bytes(),
+        format!(
+            "{:?} {} {} {:?} {}",
+            args.agents, args.video_start, args.euroc, args.align, scene.max_steps
+        )
+        .as_bytes(),
+    ]);
     let max_steps = scene.max_steps;
     let mut sim = Sim::builder(scene)
         .add_plugins(DefaultPlugins)
         .threads(args.threads)
         .build()?;
-    // Each robot's first 360° camera with a frame-rate schedule.
-    let world = sim.world_mut();
-    let agent_of: BTreeMap<Entity, u32> = world
-        .query::<(Entity, &AgentId)>()
-        .iter(world)
-        .map(|(e, id)| (e, id.0))
-        .collect();
-    let mut cameras: BTreeMap<u32, (u32, CameraRig)> = BTreeMap::new();
-    let mut other_cameras = Vec::new();
-    let mut not_video = Vec::new();
-    for (id, erp, schedule, mount, on) in world
-        .query::<(
-            &CameraId,
-            &Camera360,
-            &CaptureSchedule,
-            &MountPose,
-            Option<&MountedOn>,
-        )>()
-        .iter(world)
-    {
-        let Some(&agent) = on.and_then(|m| agent_of.get(&m.0)) else {
-            other_cameras.push(id.0);
-            continue;
-        };
-        let CaptureSchedule::FrameRate(hz) = *schedule else {
-            not_video.push((id.0, agent));
-            other_cameras.push(id.0);
-            continue;
-        };
-        let rig = CameraRig {
-            width: erp.width,
-            height: erp.height,
-            rate_hz: hz,
-            mount: *mount,
-        };
-        match cameras.get(&agent) {
-            Some((other, _)) if *other < id.0 => other_cameras.push(id.0),
-            Some((other, _)) => {
-                other_cameras.push(*other);
-                cameras.insert(agent, (id.0, rig));
-            }
-            None => {
-                cameras.insert(agent, (id.0, rig));
-            }
-        }
-    }
-    let rigs: BTreeMap<u32, CameraRig> = cameras.iter().map(|(a, (_, r))| (*a, *r)).collect();
-    let mut options = SessionOptions::new(&args.out);
-    options.agents = (!args.agents.is_empty()).then(|| args.agents.clone());
-    options.video_start_ns = (args.video_start * 1e9).round() as u64;
-    options.euroc = args.euroc;
-    options.align = match args.align {
+    let mut session = SessionOptions::new(&args.out);
+    session.agents = (!args.agents.is_empty()).then(|| args.agents.clone());
+    session.video_start_ns = (args.video_start * 1e9).round() as u64;
+    session.euroc = args.euroc;
+    session.align = match args.align {
         AlignArg::Estimated => Alignment::Estimated,
         AlignArg::True => Alignment::True,
     };
-    options.resume = args.resume;
-    let mut session = ThetaImuSession::new(&mut sim, options.clone(), &rigs)
-        .map_err(|e| CliError::Usage(format!("{}: {e}", args.scene.display())))?;
-    let recorded = session.agents();
-    for a in &recorded {
-        if !rigs.contains_key(a) {
-            match not_video.iter().find(|(_, agent)| agent == a) {
-                Some((cam, _)) => eprintln!(
-                    "note: agent {a}: camera {cam} does not capture at a frame rate; give it `every: Hz(15)` to record video — recording IMU only"
-                ),
-                None => eprintln!(
-                    "note: agent {a} carries no 360° camera; recording IMU only (add `cameras: [(mount: Agent({a}), every: Hz(15))]` for video)"
-                ),
-            }
-        }
-    }
-    // Frames to skip: those before the video starts, those on disk (resume), and those of
-    // cameras that are not recorded.
-    if let Some(mut config) = sim.world_mut().get_resource_mut::<CaptureConfig>() {
-        for id in &other_cameras {
-            config.skip_below.insert(*id, u32::MAX);
-        }
-        for (agent, (id, rig)) in &cameras {
-            if !recorded.contains(agent) {
-                config.skip_below.insert(*id, u32::MAX);
-                continue;
-            }
-            let before = (0u32..)
-                .take_while(|j| {
-                    ((*j as f64) * 1e9 / rig.rate_hz).round() < options.video_start_ns as f64
-                })
-                .count() as u32;
-            let on_disk = if args.resume {
-                session.frames_on_disk(*agent)
-            } else {
-                0
-            };
-            config.skip_below.insert(*id, before + on_disk);
-        }
-    }
-    std::fs::create_dir_all(&args.out).map_err(|source| CliError::Write {
-        path: args.out.clone(),
-        source,
-    })?;
-    let manifest_json = serde_json::json!({
-        "format": "panofleet thetaimu recording v1",
-        "scene": args.scene.display().to_string(),
-        "fingerprint": print,
-        "agents": recorded,
-        "complete": false,
-    });
-    write_atomic(&manifest, |w| {
-        serde_json::to_writer_pretty(w, &manifest_json).map_err(std::io::Error::other)
-    })
-    .map_err(|source| CliError::Write {
-        path: manifest.clone(),
-        source,
-    })?;
-    let camera_agent: BTreeMap<u32, u32> = cameras.iter().map(|(a, (id, _))| (*id, *a)).collect();
+    session.resume = args.resume;
+    let options = RecordingOptions {
+        session,
+        fingerprint,
+        scene: args.scene.display().to_string(),
+    };
     let bar = ProgressBar::new(max_steps as u64);
     bar.set_style(
         ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ticks ({eta})")
@@ -236,44 +107,20 @@ pub fn run(args: ThetaImuArgs) -> Result<(), CliError> {
             .progress_chars("=> "),
     );
     bar.set_message("recording");
-    let mut frames_seen = 0u64;
-    while sim.tick() {
-        let outbox = sim
-            .world_mut()
-            .get_resource_mut::<CaptureOutbox>()
-            .map(|mut o| std::mem::take(&mut o.frames))
-            .unwrap_or_default();
-        let frames: Vec<ErpFrame> = outbox
-            .iter()
-            .filter_map(|f| {
-                let agent = *camera_agent.get(&f.camera)?;
-                Some(ErpFrame {
-                    agent,
-                    time_ns: f.time_ns,
-                    rgb: f.image.as_ref().map(|i| i.rgb.as_slice()),
-                })
-            })
-            .collect();
-        frames_seen += frames.len() as u64;
-        session
-            .record_tick(&mut sim, &frames)
-            .map_err(|e| CliError::Usage(e.to_string()))?;
-        bar.inc(1);
-        bar.set_message(format!("recording ({frames_seen} frames)"));
-    }
-    bar.finish_and_clear();
-    let summaries = session
-        .finish()
-        .map_err(|e| CliError::Usage(e.to_string()))?;
-    let mut done = manifest_json;
-    done["complete"] = serde_json::json!(true);
-    write_atomic(&manifest, |w| {
-        serde_json::to_writer_pretty(w, &done).map_err(std::io::Error::other)
+    let summaries = record(&mut sim, &options, &mut |event| match event {
+        RecordingEvent::Note(note) => bar.suspend(|| eprintln!("note: {note}")),
+        RecordingEvent::Tick { tick, frames } => {
+            bar.set_position(tick as u64);
+            bar.set_message(format!("recording ({frames} frames)"));
+        }
     })
-    .map_err(|source| CliError::Write {
-        path: manifest.clone(),
-        source,
+    .map_err(|e| match e {
+        RecordingError::Session(SessionError::NoImu(m)) => {
+            CliError::Usage(format!("{}: no IMU to record: {m}", args.scene.display()))
+        }
+        e => CliError::Usage(e.to_string()),
     })?;
+    bar.finish_and_clear();
     for s in &summaries {
         println!(
             "agent {:<3} {}: {} IMU samples ({:.1} Hz), {} frames",

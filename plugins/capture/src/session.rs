@@ -11,7 +11,7 @@ use bevy_ecs::entity::Entity;
 use panofleet_engine::camera::{
     Camera360, CameraId, CameraName, CaptureSchedule, PerspectiveCamera,
 };
-use panofleet_engine::io::write_atomic;
+use panofleet_engine::io::{RunFolder, RunFolderError, same_fingerprint, write_atomic};
 use panofleet_engine::prelude::*;
 use panofleet_systems::render::{SemanticLabel, TriangleMesh};
 use serde_json::json;
@@ -21,6 +21,8 @@ use crate::{CaptureConfig, CaptureOutbox, CaptureRig};
 
 /// Name of the manifest in the output root.
 pub const MANIFEST: &str = "capture.json";
+/// The manifest's format tag.
+const FORMAT: &str = "panofleet capture v1";
 
 /// Errors of a capture run.
 #[derive(Debug, thiserror::Error)]
@@ -33,26 +35,9 @@ pub enum CaptureError {
         /// The scene.
         scene: String,
     },
-    /// The output folder holds something else.
-    #[error("{}: the output folder is not empty; choose an empty folder, or pass --resume to continue the capture written there", path.display())]
-    OutNotEmpty {
-        /// The folder.
-        path: PathBuf,
-    },
-    /// The output path is a file.
-    #[error("{}: the output path is a file, not a folder; pass a folder to --out (it is created when missing)", path.display())]
-    OutNotFolder {
-        /// The path.
-        path: PathBuf,
-    },
-    /// A resume does not match what is on disk.
-    #[error("{}: cannot resume: {reason}; use a new output folder", path.display())]
-    Resume {
-        /// The manifest.
-        path: PathBuf,
-        /// Why.
-        reason: String,
-    },
+    /// The output folder cannot hold this capture (not a folder, not empty, another run's).
+    #[error(transparent)]
+    Folder(#[from] RunFolderError),
     /// Writing failed.
     #[error(transparent)]
     Export(#[from] ExportError),
@@ -104,18 +89,6 @@ pub struct CaptureSummary {
     pub solved: bool,
 }
 
-/// 64-bit FNV-1a of some bytes (fingerprints).
-pub fn fingerprint(parts: &[&[u8]]) -> u64 {
-    let mut h = 0xcbf2_9ce4_8422_2325u64;
-    for p in parts {
-        for &b in p.iter().chain(&[0xffu8]) {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0000_0100_0000_01B3);
-        }
-    }
-    h
-}
-
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ExportError + '_ {
     move |source| ExportError::Io {
         path: path.to_path_buf(),
@@ -140,38 +113,18 @@ pub fn run_capture(
         return Err(CaptureError::NoCameras { scene: scene_name });
     }
     let out = &options.out;
-    if out.exists() && !out.is_dir() {
-        return Err(CaptureError::OutNotFolder { path: out.clone() });
-    }
-    let manifest_path = out.join(MANIFEST);
-    let non_empty = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_some());
+    let folder = RunFolder::new(out, MANIFEST, FORMAT);
     let mut resumed_complete: BTreeMap<String, u32> = BTreeMap::new();
-    if non_empty {
-        if !options.resume {
-            return Err(CaptureError::OutNotEmpty { path: out.clone() });
-        }
-        let text = std::fs::read_to_string(&manifest_path).map_err(|e| CaptureError::Resume {
-            path: manifest_path.clone(),
-            reason: format!("no readable manifest ({e})"),
-        })?;
-        let m: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| CaptureError::Resume {
-                path: manifest_path.clone(),
-                reason: format!("the manifest is not valid JSON ({e})"),
-            })?;
-        if m["fingerprint"].as_str() != Some(&format!("{:016x}", options.fingerprint)) {
-            return Err(CaptureError::Resume {
-                path: manifest_path.clone(),
-                reason: "it was written for another scene, seed or set of options".into(),
-            });
-        }
-        if let Some(c) = m["frames"].as_object() {
-            for (k, v) in c {
-                resumed_complete.insert(k.clone(), v.as_u64().unwrap_or(0) as u32);
-            }
+    if let Some(m) = folder.open(
+        options.resume,
+        "capture",
+        same_fingerprint(options.fingerprint),
+    )? && let Some(c) = m["frames"].as_object()
+    {
+        for (k, v) in c {
+            resumed_complete.insert(k.clone(), v.as_u64().unwrap_or(0) as u32);
         }
     }
-    std::fs::create_dir_all(out).map_err(io_err(out))?;
 
     // Cameras, in id order.
     let tick_seconds = sim.resource::<MotionConfig>().tick_seconds;
@@ -207,15 +160,7 @@ pub fn run_capture(
         );
     }
     let max_ticks = sim.resource::<EpisodeConfig>().max_steps;
-    write_manifest(
-        &manifest_path,
-        scene,
-        options,
-        &cams,
-        &BTreeMap::new(),
-        false,
-        0,
-    )?;
+    write_manifest(&folder, scene, options, &cams, &BTreeMap::new(), false, 0)?;
     if let Some(density) = options.ground_truth_density {
         write_ground_truth(sim, out, density, scene.seed)?;
     }
@@ -236,20 +181,22 @@ pub fn run_capture(
         let captured = std::mem::take(&mut sim.world_mut().resource_mut::<CaptureOutbox>().frames);
         for f in &captured {
             if f.image.is_none() && !writer.frame_on_disk(f) {
-                return Err(CaptureError::Resume {
-                    path: manifest_path.clone(),
+                return Err(RunFolderError::Mismatch {
+                    path: folder.manifest_path().to_path_buf(),
                     reason: format!(
                         "frame {} of camera {} is recorded as done but its files are missing",
                         f.frame, f.camera_name
                     ),
-                });
+                    fix: "use a new output folder".into(),
+                }
+                .into());
             }
             writer.write(f, &parallelism)?;
             *frames.entry(f.camera_name.clone()).or_default() += 1;
         }
         if !captured.is_empty() {
             // Keep the manifest's "frames done" current, so an interruption resumes here.
-            write_manifest(&manifest_path, scene, options, &cams, &frames, false, ticks)?;
+            write_manifest(&folder, scene, options, &cams, &frames, false, ticks)?;
         }
         progress(&CaptureProgress {
             tick: ticks,
@@ -259,7 +206,7 @@ pub fn run_capture(
         });
     }
     writer.finish()?;
-    write_manifest(&manifest_path, scene, options, &cams, &frames, true, ticks)?;
+    write_manifest(&folder, scene, options, &cams, &frames, true, ticks)?;
     Ok(CaptureSummary {
         ticks,
         frames,
@@ -329,14 +276,14 @@ fn write_ground_truth(sim: &Sim, out: &Path, density: f64, seed: u64) -> Result<
 
 #[allow(clippy::too_many_arguments)]
 fn write_manifest(
-    path: &Path,
+    folder: &RunFolder,
     scene: &Scene,
     options: &CaptureOptions,
     cams: &[(u32, String, CaptureSchedule, bool, bool)],
     frames: &BTreeMap<String, u32>,
     complete: bool,
     ticks: u32,
-) -> Result<(), ExportError> {
+) -> Result<(), RunFolderError> {
     let cameras: Vec<serde_json::Value> = cams
         .iter()
         .map(|(id, name, schedule, erp, _)| {
@@ -358,7 +305,6 @@ fn write_manifest(
         })
         .collect();
     let m = json!({
-        "format": "panofleet capture v1",
         "scene": scene.source.path.as_ref().map(|p| p.display().to_string()),
         "scene_name": scene.name,
         "seed": scene.seed,
@@ -384,5 +330,5 @@ fn write_manifest(
             "labels": options.write.labels, "jpeg_quality": options.write.jpeg_quality,
         },
     });
-    write_text(path, &serde_json::to_string_pretty(&m).expect("json"))
+    folder.write(m)
 }

@@ -12,11 +12,13 @@
 //! | [`fft`] | the FFT behind the phase correlation |
 //! | [`export`] | EuRoC-style folder and Kalibr `imu.yaml` |
 //! | [`session`] | record a running simulation into Theta-IMU folders |
+//! | [`recording`] | a whole recording: video cameras, frames to skip, resumable manifest, the tick loop |
 
 pub mod export;
 pub mod fft;
 pub mod proto;
 pub mod reader;
+pub mod recording;
 pub mod session;
 pub mod sync;
 pub mod writer;

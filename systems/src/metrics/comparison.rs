@@ -33,7 +33,9 @@ pub struct EpisodeKey {
     pub instance: u64,
 }
 
-/// One episode of a sweep: what it was and how it went (one line of `episodes.jsonl`).
+/// One episode of a sweep: what it was and how it went (one line of `episodes.jsonl`): the
+/// episode's identity and settings, its [`EpisodeSummary`] (flattened: the summary's fields
+/// are the line's fields), the wall times and the validator's verdict.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRecord {
     /// The scene policy value (e.g. `Greedy()`).
@@ -42,8 +44,6 @@ pub struct EpisodeRecord {
     pub fov: u32,
     /// Map label.
     pub map: String,
-    /// Number of agents.
-    pub agents: usize,
     /// Instance number within (map, agents).
     pub instance: u64,
     /// The scenario file the agents came from, when the suite has several per map.
@@ -53,31 +53,12 @@ pub struct EpisodeRecord {
     pub seed: u64,
     /// Episode length limit, ticks.
     pub max_steps: u32,
-    /// All agents on their goals at once.
-    pub solved: bool,
-    /// Agents on their goals at the end.
-    pub agents_at_goal: usize,
-    /// Fraction of agents on their goals at the end (the thesis's success rate).
-    pub success_rate: f64,
-    /// Ticks run (`max_steps` when unsolved).
-    pub steps: u32,
-    /// Σ over agents of the tick after which it stayed on its goal (`steps` if it never did).
-    pub sum_of_costs: u64,
-    /// Largest such tick.
-    pub makespan: u32,
-    /// Σ of shortest-path distances (a lower bound on `sum_of_costs`).
-    pub soc_lower_bound: u64,
-    /// Request-reply pairs over the episode.
-    pub comm_pairs: u64,
-    /// Grid plus physical collisions.
+    /// How the episode went (its `agents` is the episode's agent count).
+    #[serde(flatten)]
+    pub summary: EpisodeSummary,
+    /// Grid plus physical collisions (written for readers of the file; derived from the
+    /// summary).
     pub collisions: u64,
-    /// Moves reverted by the grid rules.
-    pub grid_collisions: u64,
-    /// Body contacts found by the physics check.
-    pub physical_collisions: u64,
-    /// Mean wall time of the policy stages (Talk + Decide) per tick, microseconds (the
-    /// thesis's network step time). Not deterministic.
-    pub step_time_us: f64,
     /// Wall time to build the world (including any planning a policy does at build),
     /// milliseconds. Not deterministic.
     #[serde(default)]
@@ -94,30 +75,21 @@ pub struct EpisodeRecord {
 }
 
 impl EpisodeRecord {
-    /// A record of `summary` for the episode `key`; seed, scenario, limits, timings of build
-    /// and run and the validation verdict are left for the caller to fill.
+    /// A record of `summary` for the episode `key`; seed, scenario, timings of build and run
+    /// and the validation verdict are left for the caller to fill, and the step limit is the
+    /// ticks run until the caller sets it.
     pub fn from_summary(key: EpisodeKey, summary: &EpisodeSummary) -> Self {
+        debug_assert_eq!(key.agents, summary.agents);
         Self {
             policy: key.policy,
             fov: key.fov,
             map: key.map,
-            agents: key.agents,
             instance: key.instance,
             scenario: None,
             seed: 0,
             max_steps: summary.steps,
-            solved: summary.solved,
-            agents_at_goal: summary.agents_at_goal,
-            success_rate: summary.success_rate,
-            steps: summary.steps,
-            sum_of_costs: summary.sum_of_costs,
-            makespan: summary.makespan,
-            soc_lower_bound: summary.soc_lower_bound,
-            comm_pairs: summary.comm_pairs,
             collisions: summary.grid_collisions + summary.physical_collisions,
-            grid_collisions: summary.grid_collisions,
-            physical_collisions: summary.physical_collisions,
-            step_time_us: summary.step_time_us,
+            summary: summary.clone(),
             build_ms: 0.0,
             run_ms: 0.0,
             valid: None,
@@ -129,27 +101,26 @@ impl EpisodeRecord {
     pub fn key(&self) -> EpisodeKey {
         EpisodeKey {
             map: self.map.clone(),
-            agents: self.agents,
+            agents: self.summary.agents,
             policy: self.policy.clone(),
             fov: self.fov,
             instance: self.instance,
         }
     }
 
-    /// Sum of costs over its lower bound (1.0 when the bound is 0).
-    pub fn soc_ratio(&self) -> f64 {
-        if self.soc_lower_bound == 0 {
-            1.0
-        } else {
-            self.sum_of_costs as f64 / self.soc_lower_bound as f64
-        }
+    /// Number of agents.
+    pub fn agents(&self) -> usize {
+        self.summary.agents
     }
 
     /// Equal in everything but the wall-clock measurements (step, build and run times),
     /// which differ between runs of the same deterministic episode.
     pub fn same_outcome(&self, other: &Self) -> bool {
         let strip = |r: &Self| Self {
-            step_time_us: 0.0,
+            summary: EpisodeSummary {
+                step_time_us: 0.0,
+                ..r.summary.clone()
+            },
             build_ms: 0.0,
             run_ms: 0.0,
             ..r.clone()
@@ -247,7 +218,7 @@ pub fn summarize_groups(records: &[EpisodeRecord]) -> Vec<GroupSummary> {
         groups
             .entry(GroupKey {
                 map: r.map.clone(),
-                agents: r.agents,
+                agents: r.agents(),
                 policy: r.policy.clone(),
                 fov: r.fov,
             })
@@ -258,9 +229,14 @@ pub fn summarize_groups(records: &[EpisodeRecord]) -> Vec<GroupSummary> {
         .into_iter()
         .map(|(key, eps)| {
             let n = eps.len();
-            let solved: Vec<&&EpisodeRecord> = eps.iter().filter(|r| r.solved).collect();
-            let m =
-                |f: &dyn Fn(&EpisodeRecord) -> f64| mean(eps.iter().map(|r| f(r))).unwrap_or(0.0);
+            let solved: Vec<&EpisodeSummary> = eps
+                .iter()
+                .map(|r| &r.summary)
+                .filter(|s| s.solved)
+                .collect();
+            let m = |f: &dyn Fn(&EpisodeSummary) -> f64| {
+                mean(eps.iter().map(|r| f(&r.summary))).unwrap_or(0.0)
+            };
             let validated = eps.iter().filter(|r| r.valid.is_some()).count();
             let validation_failures = eps.iter().filter(|r| r.valid == Some(false)).count();
             GroupSummary {
@@ -277,7 +253,7 @@ pub fn summarize_groups(records: &[EpisodeRecord]) -> Vec<GroupSummary> {
                 soc_ratio: mean(solved.iter().map(|r| r.soc_ratio())),
                 mean_makespan: mean(solved.iter().map(|r| r.makespan as f64)),
                 mean_comm_pairs: m(&|r| r.comm_pairs as f64),
-                mean_collisions: m(&|r| r.collisions as f64),
+                mean_collisions: m(&|r| (r.grid_collisions + r.physical_collisions) as f64),
                 mean_grid_collisions: m(&|r| r.grid_collisions as f64),
                 mean_physical_collisions: m(&|r| r.physical_collisions as f64),
                 mean_step_time_us: m(&|r| r.step_time_us),
@@ -391,6 +367,18 @@ pub fn fov_averages(rows: &[GroupSummary]) -> Vec<FovAverage> {
 mod tests {
     use super::*;
 
+    #[test]
+    fn a_line_written_before_records_embedded_the_summary_reads_and_writes_the_same() {
+        let old = r#"{"policy":"Dcc()","fov":3,"map":"dcc-40x40","agents":8,"instance":1,"seed":0,"max_steps":256,"solved":true,"agents_at_goal":8,"success_rate":1.0,"steps":89,"sum_of_costs":272,"makespan":89,"soc_lower_bound":254,"comm_pairs":5,"collisions":2,"grid_collisions":2,"physical_collisions":0,"step_time_us":1035.1970000000001,"build_ms":2.52237,"run_ms":109.66994600000001,"valid":true}"#;
+        let record: EpisodeRecord = serde_json::from_str(old).unwrap();
+        assert_eq!(record.agents(), 8);
+        assert_eq!(record.summary.sum_of_costs, 272);
+        assert_eq!(record.key().instance, 1);
+        let again: serde_json::Value = serde_json::to_value(&record).unwrap();
+        let before: serde_json::Value = serde_json::from_str(old).unwrap();
+        assert_eq!(again, before, "the same fields with the same values");
+    }
+
     fn record(
         fov: u32,
         agents: usize,
@@ -398,16 +386,16 @@ mod tests {
         at_goal: usize,
         step_us: f64,
     ) -> EpisodeRecord {
-        EpisodeRecord {
-            policy: "Dcc()".into(),
-            fov,
+        let key = EpisodeKey {
             map: "dcc-80x80".into(),
             agents,
+            policy: "Dcc()".into(),
+            fov,
             instance,
-            scenario: None,
-            seed: 0,
-            max_steps: 256,
+        };
+        let summary = EpisodeSummary {
             solved: at_goal == agents,
+            agents,
             agents_at_goal: at_goal,
             success_rate: at_goal as f64 / agents as f64,
             steps: if at_goal == agents { 100 } else { 256 },
@@ -415,14 +403,14 @@ mod tests {
             makespan: 100,
             soc_lower_bound: 200,
             comm_pairs: 10,
-            collisions: 3,
             grid_collisions: 2,
             physical_collisions: 1,
             step_time_us: step_us,
-            build_ms: 0.0,
-            run_ms: 0.0,
+        };
+        EpisodeRecord {
+            max_steps: 256,
             valid: Some(true),
-            validation_error: None,
+            ..EpisodeRecord::from_summary(key, &summary)
         }
     }
 
@@ -497,8 +485,8 @@ mod tests {
     #[test]
     fn soc_ratio_and_makespan_average_over_solved_episodes_only() {
         let mut unsolved = record(9, 4, 1, 1, 10.0);
-        unsolved.sum_of_costs = 1000;
-        unsolved.makespan = 256;
+        unsolved.summary.sum_of_costs = 1000;
+        unsolved.summary.makespan = 256;
         let rows = summarize_groups(&[record(9, 4, 0, 4, 10.0), unsolved]);
         assert_eq!(rows[0].soc_ratio, Some(1.5));
         assert_eq!(rows[0].mean_makespan, Some(100.0));
@@ -519,10 +507,10 @@ mod tests {
     fn same_outcome_ignores_wall_clock_fields_only() {
         let a = record(3, 4, 0, 4, 10.0);
         let mut b = a.clone();
-        b.step_time_us = 99.0;
+        b.summary.step_time_us = 99.0;
         b.run_ms = 5.0;
         assert!(a.same_outcome(&b));
-        b.steps += 1;
+        b.summary.steps += 1;
         assert!(!a.same_outcome(&b));
     }
 }

@@ -7,7 +7,7 @@ mod trajectory;
 
 use bevy_ecs::prelude::*;
 use panofleet_engine::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 pub use comparison::{
     EpisodeKey, EpisodeRecord, FovAverage, GroupKey, GroupSummary, STEP_TIME_FLOOR_US,
@@ -56,7 +56,7 @@ impl Plugin for MetricsPlugin {
 }
 
 /// The metrics of an episode (so far).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeSummary {
     /// All agents on their goals at once.
     pub solved: bool,

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use panofleet::bench::{self, BenchConfig, Suite, store};
 use panofleet::prelude::Fov;
-use panofleet::systems::metrics::EpisodeRecord;
+use panofleet::systems::metrics::{EpisodeKey, EpisodeRecord, EpisodeSummary};
 
 /// A fresh temporary folder for one test.
 fn scratch(name: &str) -> PathBuf {
@@ -137,22 +137,18 @@ fn results_do_not_depend_on_the_number_of_worker_threads() {
     let mut sorted = keys.clone();
     sorted.sort();
     assert_eq!(keys, sorted);
-    assert!(a.iter().any(|r| r.soc_lower_bound != a[0].soc_lower_bound));
+    assert!(
+        a.iter()
+            .any(|r| r.summary.soc_lower_bound != a[0].summary.soc_lower_bound)
+    );
     std::fs::remove_dir_all(&one).unwrap();
     std::fs::remove_dir_all(&two).unwrap();
 }
 
 fn hand_made(fov: u32, instance: u64, at_goal: usize, step_time_us: f64) -> EpisodeRecord {
-    EpisodeRecord {
-        policy: "Dcc()".into(),
-        fov,
-        map: "dcc-80x80".into(),
-        agents: 4,
-        instance,
-        scenario: None,
-        seed: 0,
-        max_steps: 256,
+    let summary = EpisodeSummary {
         solved: at_goal == 4,
+        agents: 4,
         agents_at_goal: at_goal,
         success_rate: at_goal as f64 / 4.0,
         steps: if at_goal == 4 { 120 } else { 256 },
@@ -160,14 +156,21 @@ fn hand_made(fov: u32, instance: u64, at_goal: usize, step_time_us: f64) -> Epis
         makespan: 120,
         soc_lower_bound: 320,
         comm_pairs: 30,
-        collisions: 0,
         grid_collisions: 0,
         physical_collisions: 0,
         step_time_us,
-        build_ms: 0.0,
-        run_ms: 0.0,
+    };
+    let key = EpisodeKey {
+        map: "dcc-80x80".into(),
+        agents: 4,
+        policy: "Dcc()".into(),
+        fov,
+        instance,
+    };
+    EpisodeRecord {
+        max_steps: 256,
         valid: Some(true),
-        validation_error: None,
+        ..EpisodeRecord::from_summary(key, &summary)
     }
 }
 
@@ -431,10 +434,13 @@ fn greedy_on_the_dcc_test_set_passes_the_validator() {
             .all(|r| r.valid == Some(true) && r.map == "dcc-40x40")
     );
     assert!(
-        recs.iter()
-            .all(|r| r.soc_lower_bound > 0 && r.sum_of_costs >= r.soc_lower_bound)
+        recs.iter().all(|r| r.summary.soc_lower_bound > 0
+            && r.summary.sum_of_costs >= r.summary.soc_lower_bound)
     );
-    assert!(recs.iter().all(|r| r.steps == 256 || r.solved));
+    assert!(
+        recs.iter()
+            .all(|r| r.summary.steps == 256 || r.summary.solved)
+    );
     let e = cli_error(&[
         "bench",
         "--suite",

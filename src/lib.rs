@@ -67,13 +67,18 @@ pub fn builtin_policies() -> Vec<Box<dyn PolicyFactory>> {
     ]
 }
 
-/// Everything a scene needs: the core systems and every built-in policy.
+/// Everything a scene needs: the core systems, every built-in policy and the cameras (the
+/// engine itself adds [`SyncPlugin`](panofleet_engine::sync::SyncPlugin) first). A member can
+/// be dropped or replaced: `DefaultPlugins.set().without::<CapturePlugin>()`.
 ///
 /// | plugin | responsibility |
 /// |---|---|
-/// | [`panofleet_systems::CorePlugins`] | observation, movement, metrics |
+/// | [`ObservationPlugin`](panofleet_systems::observation::ObservationPlugin) | observation buffer and neighbour lists (Sense) |
+/// | [`MovementPlugin`](panofleet_systems::movement::MovementPlugin) | grid rules, rewards, continuous motion, physical contacts (Move) |
+/// | [`ImuPlugin`](panofleet_systems::sensors::ImuPlugin) | the scene's IMUs along the trajectory (Sense360) |
+/// | [`MetricsPlugin`](panofleet_systems::metrics::MetricsPlugin) | lower bound, communication log, trajectory log (Record) |
 /// | [`BuiltinPolicies`] | the policies scenes can name |
-/// | [`panofleet_capture::CapturePlugin`] | the scene's 360° and perspective cameras (Sense360) |
+/// | [`CapturePlugin`](panofleet_capture::CapturePlugin) | the scene's 360° and perspective cameras (Sense360) |
 pub struct DefaultPlugins;
 
 impl PluginGroup for DefaultPlugins {

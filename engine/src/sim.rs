@@ -10,14 +10,13 @@ use bevy_ecs::schedule::ScheduleConfigs;
 use bevy_ecs::system::ScheduleSystem;
 
 use crate::components::*;
-use crate::distance::DistanceTables;
 use crate::fov::Fov;
 use crate::grid::{Action, Cell};
 use crate::motion::MotionSegment;
 use crate::resources::*;
 use crate::scene::{Instance, ObstacleSpec, PolicySpec, Scene, SceneError};
 use crate::schedule::{PolicyClockSystems, SimSystems, tick_schedule};
-use crate::sync::{self, GoalDistances, PolicyTiming};
+use crate::sync::{self, PolicyTiming};
 
 /// Something that could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -41,7 +40,7 @@ pub enum SimError {
 /// A unit of functionality: adds systems and resources to a world being built.
 ///
 /// A new policy or capability is a plugin; the engine never has to change for it.
-pub trait Plugin: 'static {
+pub trait Plugin: std::any::Any {
     /// Adds systems (into [`SimSystems`] sets), resources and policy factories.
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError>;
 
@@ -55,6 +54,67 @@ pub trait Plugin: 'static {
 pub trait PluginGroup {
     /// The plugins, in the order they build.
     fn plugins(self) -> Vec<Box<dyn Plugin>>;
+
+    /// The group as a [`PluginSet`], to drop or replace members
+    /// (`DefaultPlugins.set().without::<CapturePlugin>()`).
+    fn set(self) -> PluginSet
+    where
+        Self: Sized,
+    {
+        PluginSet(self.plugins())
+    }
+}
+
+/// The members of a plugin group, in build order, with members dropped or replaced by type.
+pub struct PluginSet(Vec<Box<dyn Plugin>>);
+
+impl PluginSet {
+    fn position<P: Plugin>(&self) -> Option<usize> {
+        let id = std::any::TypeId::of::<P>();
+        self.0
+            .iter()
+            .position(|p| (&**p as &dyn std::any::Any).type_id() == id)
+    }
+
+    fn member<P: Plugin>(&self) -> usize {
+        self.position::<P>().unwrap_or_else(|| {
+            panic!(
+                "{} is not a member of this plugin set",
+                std::any::type_name::<P>()
+            )
+        })
+    }
+
+    /// Whether `P` is a member.
+    pub fn contains<P: Plugin>(&self) -> bool {
+        self.position::<P>().is_some()
+    }
+
+    /// The set without its member of type `P`.
+    ///
+    /// # Panics
+    /// When no member has type `P` (a mistake in the code that builds the set).
+    pub fn without<P: Plugin>(mut self) -> Self {
+        let i = self.member::<P>();
+        self.0.remove(i);
+        self
+    }
+
+    /// The set with its member of type `P` replaced by `plugin`, in the same place.
+    ///
+    /// # Panics
+    /// When no member has type `P`.
+    pub fn replace<P: Plugin>(mut self, plugin: impl Plugin) -> Self {
+        let i = self.member::<P>();
+        self.0[i] = Box::new(plugin);
+        self
+    }
+}
+
+impl PluginGroup for PluginSet {
+    fn plugins(self) -> Vec<Box<dyn Plugin>> {
+        self.0
+    }
 }
 
 /// The facts of the world a policy is built for that its settings may be checked against
@@ -156,6 +216,7 @@ pub struct SimBuilder {
     built: Vec<String>,
     policies: BTreeMap<String, Box<dyn PolicyFactory>>,
     threads: usize,
+    observations: bool,
 }
 
 impl SimBuilder {
@@ -170,6 +231,7 @@ impl SimBuilder {
             built: Vec::new(),
             policies: BTreeMap::new(),
             threads: 1,
+            observations: false,
         }
     }
 
@@ -250,11 +312,9 @@ impl SimBuilder {
         self
     }
 
-    /// Turns the observation builder on.
+    /// Turns the observation builder on (whenever in the build it is asked for).
     pub fn enable_observations(&mut self) -> &mut Self {
-        if let Some(mut c) = self.world.get_resource_mut::<ObservationConfig>() {
-            c.enabled = true;
-        }
+        self.observations = true;
         self
     }
 
@@ -277,22 +337,12 @@ impl SimBuilder {
         let instance = self.scene.instance()?;
         self.spawn(&instance);
         self.instance = Some(instance);
-        // Fill the derived indexes so that plugins can read them while they build.
-        Self::sync_indexes(&mut self.world);
-        self.schedule.add_systems(
-            (
-                bevy_ecs::message::message_update_system,
-                sync::rebuild_occupancy_grid,
-                sync::rebuild_agent_index,
-                sync::update_goal_distances,
-            )
-                .chain()
-                .in_set(SimSystems::Sync),
-        );
         self.schedule
             .add_systems(sync::start_policy_clock.in_set(PolicyClockSystems::Start));
         self.schedule
             .add_systems(sync::stop_policy_clock.in_set(PolicyClockSystems::Stop));
+        // The derived indexes first, so that every other plugin can read them while it builds.
+        self.build_plugin(Box::new(sync::SyncPlugin))?;
         for plugin in std::mem::take(&mut self.pending) {
             self.build_plugin(plugin)?;
         }
@@ -316,29 +366,21 @@ impl SimBuilder {
             .plugin(&spec, &PolicyContext::of(&self.scene))
             .map_err(|r| self.scene.error("policy", r.message, r.fix))?;
         self.build_plugin(plugin)?;
+        if self.observations
+            && let Some(mut c) = self.world.get_resource_mut::<ObservationConfig>()
+        {
+            c.enabled = true;
+        }
         self.schedule
             .initialize(&mut self.world)
             .map_err(|e| SimError::Schedule(format!("{e:?}")))?;
         // Plugins may have changed the world while building.
-        Self::sync_indexes(&mut self.world);
+        sync::sync_indexes(&mut self.world);
         Ok(Sim {
             world: self.world,
             schedule: self.schedule,
             policy: factory.name(),
         })
-    }
-
-    fn sync_indexes(world: &mut World) {
-        let mut sync_schedule = Schedule::default();
-        sync_schedule.add_systems(
-            (
-                sync::rebuild_occupancy_grid,
-                sync::rebuild_agent_index,
-                sync::update_goal_distances,
-            )
-                .chain(),
-        );
-        sync_schedule.run(world);
     }
 
     fn spawn(&mut self, instance: &Instance) {
@@ -392,18 +434,8 @@ impl SimBuilder {
                 },
             });
         }
-        let grid = sync::rasterize(
-            instance.map.height(),
-            instance.map.width(),
-            &world_cfg,
-            obstacles.iter(),
-        );
         let w = &mut self.world;
         w.insert_resource(ObstacleEpoch::default());
-        w.insert_resource(OccupancyGrid {
-            map: grid,
-            version: 1,
-        });
         w.insert_resource(world_cfg);
         w.insert_resource(EpisodeConfig {
             max_steps: scene.max_steps,
@@ -414,28 +446,10 @@ impl SimBuilder {
             tick_ns: (scene.tick_seconds * 1e9).round() as u64,
             time_ns: 0,
         });
-        w.insert_resource(ObservationConfig {
-            fov: scene.fov,
-            boundary: scene.observation_boundary,
-            enabled: false,
-        });
-        w.insert_resource(MotionConfig {
-            model: scene.robot.model,
-            max_speed: scene.robot.max_speed,
-            max_yaw_rate: scene.robot.max_yaw_rate,
-            tick_seconds: scene.tick_seconds,
-        });
-        w.insert_resource(PhysicsConfig {
-            enabled: scene.physics.enabled,
-            substeps: scene.physics.substeps,
-        });
         w.insert_resource(SeedConfig(scene.seed));
         w.insert_resource(Parallelism::with_threads(self.threads));
         w.insert_resource(Actions(vec![Action::Stay; n]));
         w.insert_resource(StepOutcome::default());
-        w.insert_resource(AgentIndex::default());
-        w.insert_resource(DistanceTables::default());
-        w.insert_resource(GoalDistances::default());
         w.insert_resource(PolicyTiming::default());
         w.spawn_batch(obstacles);
         let body = RobotBody {

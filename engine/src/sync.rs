@@ -1,6 +1,7 @@
 //! Sync stage: rebuilds the indexes derived from the entities — the occupancy grid from the
 //! obstacles (only when they change), the agent index (every tick) and each agent's goal
-//! distance table (only when its goal or the grid changes).
+//! distance table (only when its goal or the grid changes). [`SyncPlugin`] inserts them,
+//! filled, before any other plugin builds.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -12,6 +13,8 @@ use crate::components::{AgentId, Goal, GridPos, Obstacle, ObstacleShape};
 use crate::distance::{DistanceTable, DistanceTables};
 use crate::grid::{Cell, GridMap};
 use crate::resources::{AgentIndex, ObstacleEpoch, OccupancyGrid, WorldConfig};
+use crate::schedule::SimSystems;
+use crate::sim::{Plugin, SimBuilder, SimError};
 
 /// Each agent's distance table to its own goal, by agent id.
 #[derive(Resource, Default, Debug, Clone)]
@@ -43,6 +46,65 @@ impl PolicyTiming {
             self.total / self.ticks
         }
     }
+}
+
+/// The derived indexes and the systems that keep them current.
+///
+/// | system | responsibility |
+/// |---|---|
+/// | `message_update_system` | double-buffered messages (Sync) |
+/// | `rebuild_occupancy_grid` | the grid from the obstacles, when they changed (Sync) |
+/// | `rebuild_agent_index` | entities, cells and goals by id; cell → agent (Sync) |
+/// | `update_goal_distances` | each agent's distance table to its goal (Sync) |
+pub struct SyncPlugin;
+
+impl Plugin for SyncPlugin {
+    fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
+        let (rows, cols) = {
+            let map = &sim.instance().map;
+            (map.height(), map.width())
+        };
+        let world = sim.world_mut();
+        let config = *world.resource::<WorldConfig>();
+        let obstacles: Vec<Obstacle> = world.query::<&Obstacle>().iter(world).cloned().collect();
+        world.insert_resource(OccupancyGrid {
+            map: rasterize(rows, cols, &config, obstacles.iter()),
+            version: 1,
+        });
+        world.insert_resource(AgentIndex::default());
+        world.insert_resource(DistanceTables::default());
+        world.insert_resource(GoalDistances::default());
+        sync_indexes(world);
+        sim.add_systems(
+            SimSystems::Sync,
+            (
+                bevy_ecs::message::message_update_system,
+                rebuild_occupancy_grid,
+                rebuild_agent_index,
+                update_goal_distances,
+            )
+                .chain(),
+        );
+        Ok(())
+    }
+
+    fn name(&self) -> &str {
+        "SyncPlugin"
+    }
+}
+
+/// Runs the Sync stage's index updates once on `world` (outside the tick).
+pub(crate) fn sync_indexes(world: &mut World) {
+    let mut sync_schedule = Schedule::default();
+    sync_schedule.add_systems(
+        (
+            rebuild_occupancy_grid,
+            rebuild_agent_index,
+            update_goal_distances,
+        )
+            .chain(),
+    );
+    sync_schedule.run(world);
 }
 
 /// Marks every cell an obstacle's footprint overlaps (open overlap: touching is not enough).

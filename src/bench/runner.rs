@@ -52,11 +52,16 @@ impl Episode {
         Ok((scene, starts))
     }
 
-    /// Builds the episode's world (with the default plugins and one thread).
+    /// Builds the episode's world (with the default plugins but the cameras, which a bench
+    /// scene has none of, and one thread).
     pub fn build(&self) -> Result<(Sim, Vec<Cell>), BenchError> {
         let (scene, starts) = self.scene()?;
         let sim = Sim::builder(scene)
-            .add_plugins(DefaultPlugins)
+            .add_plugins(
+                DefaultPlugins
+                    .set()
+                    .without::<panofleet_capture::CapturePlugin>(),
+            )
             .threads(1)
             .build()
             .map_err(|source| BenchError::Episode {

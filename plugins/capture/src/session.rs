@@ -127,7 +127,7 @@ pub fn run_capture(
     }
 
     // Cameras, in id order.
-    let tick_seconds = sim.resource::<MotionConfig>().tick_seconds;
+    let tick_seconds = scene.tick_seconds;
     let mut cams: Vec<(u32, String, CaptureSchedule, bool, bool)> = {
         let world = sim.world_mut();
         let mut q = world.query::<(

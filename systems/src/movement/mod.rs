@@ -24,6 +24,19 @@ pub struct MovementPlugin;
 
 impl Plugin for MovementPlugin {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
+        let scene = sim.scene();
+        let motion = MotionConfig {
+            model: scene.robot.model,
+            max_speed: scene.robot.max_speed,
+            max_yaw_rate: scene.robot.max_yaw_rate,
+            tick_seconds: scene.tick_seconds,
+        };
+        let physics = PhysicsConfig {
+            enabled: scene.physics.enabled,
+            substeps: scene.physics.substeps,
+        };
+        sim.insert_resource(motion);
+        sim.insert_resource(physics);
         sim.add_message::<PhysicalCollision>();
         let physics = PhysicsWorld::from_world(sim.world_mut());
         sim.insert_resource(physics);

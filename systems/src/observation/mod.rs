@@ -55,6 +55,13 @@ pub struct ObservationPlugin;
 
 impl Plugin for ObservationPlugin {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
+        let scene = sim.scene();
+        let config = ObservationConfig {
+            fov: scene.fov,
+            boundary: scene.observation_boundary,
+            enabled: false,
+        };
+        sim.insert_resource(config);
         sim.insert_resource(Observations::default());
         sim.add_systems(
             SimSystems::Sense,

@@ -155,3 +155,44 @@ fn obstacles_in_metres_block_the_cells_they_overlap() {
     }
     assert_eq!(map.blocked().iter().filter(|b| **b).count(), 6);
 }
+
+#[test]
+fn default_plugins_can_drop_or_replace_a_member() {
+    use panofleet::capture::{CapturePlugin, CaptureRig};
+    use panofleet::systems::movement::MovementPlugin;
+    let text = r#"Scene(
+        map: Ascii(["....", "....", "....", "...."]),
+        agents: Explicit([(start: (0, 0), goal: (0, 3))]),
+        fov: 3,
+        policy: Greedy(),
+        cameras: [(mount: Agent(0), kind: Perspective(width: 8, height: 6))],
+    )"#;
+    let scene = Scene::from_ron(text, None).unwrap();
+    let with = Sim::builder(scene.clone())
+        .add_plugins(DefaultPlugins)
+        .build()
+        .unwrap();
+    assert!(with.world().get_resource::<CaptureRig>().is_some());
+    let set = DefaultPlugins.set();
+    assert!(set.contains::<CapturePlugin>());
+    let mut without = Sim::builder(scene.clone())
+        .add_plugins(set.without::<CapturePlugin>())
+        .build()
+        .unwrap();
+    assert!(without.world().get_resource::<CaptureRig>().is_none());
+    without.run_to_end();
+    assert!(without.episode().solved, "the rest of the set still runs");
+    // A member replaced by another plugin: here one that never moves anyone.
+    struct Frozen;
+    impl Plugin for Frozen {
+        fn build(&self, _: &mut SimBuilder) -> Result<(), SimError> {
+            Ok(())
+        }
+    }
+    let mut frozen = Sim::builder(scene)
+        .add_plugins(DefaultPlugins.set().replace::<MovementPlugin>(Frozen))
+        .build()
+        .unwrap();
+    frozen.run(5);
+    assert_eq!(frozen.agents()[0].position, Cell::new(0, 0));
+}

@@ -7,6 +7,7 @@ pub mod imus;
 mod load;
 mod locate;
 mod model;
+mod validate;
 
 pub use cameras::{
     CameraKindSpec, CameraMount, CameraSpec, OperatorSpec, ScheduleSpec, ViewSpecRon, ViewsSpec,

@@ -8,12 +8,16 @@
 //! |---|---|
 //! | [`architecture`] | layer sizes for any odd field of view, tensor names and shapes |
 //! | [`weights`] | loading (with located errors), seeded random initialisation, saving |
-//! | [`network`] | the batched forward pass: counterfactual copies, communication, Q-values |
+//! | [`network`] | the network, its step buffers, the Q head |
+//! | [`causal`] | the decision causal unit: counterfactual copies, request pairs (eq. 2.1) |
+//! | [`rounds`] | the request and reply attention rounds (eqs. 2.2–2.3) |
 //! | [`policy`] | the `Dcc(...)` scene policy, the plugin, its components and systems |
 
 pub mod architecture;
+pub mod causal;
 pub mod network;
 pub mod policy;
+pub mod rounds;
 pub mod weights;
 
 pub use architecture::DccArchitecture;

@@ -1,26 +1,19 @@
-//! The DCC Q-network at run time (thesis §2.4): observation encoder → GRU, the decision
-//! causal unit over counterfactual copies (eq. 2.1), request and reply attention rounds with
-//! GRU updates (eqs. 2.2–2.3) and the dueling head Q = V + A − mean(A) (eq. 2.4), batched over
-//! all agents and all copies in contiguous buffers that are reused from tick to tick.
+//! The DCC Q-network at run time (thesis §2.4): its layers built from the weights, the
+//! buffers of one step, and the step itself — the decision causal unit over counterfactual
+//! copies (eq. 2.1, [`crate::causal`]), the request and reply attention rounds with GRU
+//! updates (eqs. 2.2–2.3, [`crate::rounds`]) and the dueling head Q = V + A − mean(A)
+//! (eq. 2.4) — batched over all agents and all copies in contiguous buffers that are reused
+//! from tick to tick.
 
 use panofleet_engine::grid::{Action, Cell};
 use panofleet_engine::resources::Parallelism;
-use panofleet_systems::communication::{
-    BROADCAST_LIMIT, CommunicationScope, Round, causal_requests, nearest_requests,
-};
-use panofleet_systems::inference::{
-    Activation, Conv2d, ConvStack, EditCache, GruCell, InferenceError, InputEdit, LayerNorm,
-    Linear, argmax, attend_senders, with_scratch,
-};
+use panofleet_systems::communication::CommunicationScope;
+use panofleet_systems::inference::{Activation, Conv2d, ConvStack, InferenceError, Linear, argmax};
 
 use crate::architecture::*;
+use crate::causal::CausalBuffers;
+use crate::rounds::{CommLayer, RoundBuffers, run_rounds};
 use crate::weights::DccWeights;
-
-/// Rows of the per-sample GRU handled by one parallel chunk, by batch size only (never by
-/// thread count): larger chunks amortise `gemm`'s packing of the 768 × 256 weight.
-fn gru_chunk_rows(samples: usize) -> usize {
-    if samples < 128 { 16 } else { 64 }
-}
 
 /// One tick's inputs, by agent id.
 #[derive(Clone, Copy, Debug)]
@@ -39,23 +32,6 @@ pub struct StepInput<'a> {
     pub hidden: &'a [f32],
 }
 
-/// A communication layer: LayerNorm, query from the receiver, keys and values from the
-/// sender's hidden state and the relative-position embedding, attention, head aggregation,
-/// GRU update of the receivers.
-#[derive(Clone, Debug)]
-struct CommLayer {
-    norm: LayerNorm,
-    query: Linear,
-    key_hidden: Linear,
-    value_hidden: Linear,
-    /// `[l² × 128]`: the position part of the keys (with the key bias), by one-hot index.
-    key_position: Vec<f32>,
-    /// `[l² × 128]`: the same for the values.
-    value_position: Vec<f32>,
-    head_agg: Linear,
-    update: GruCell,
-}
-
 /// How the counterfactual copies of the decision causal unit are encoded.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Counterfactuals {
@@ -70,18 +46,23 @@ pub enum Counterfactuals {
 /// The network, ready to run.
 #[derive(Clone, Debug)]
 pub struct DccNetwork {
-    architecture: DccArchitecture,
-    counterfactuals: Counterfactuals,
-    encoder: ConvStack,
+    pub(crate) architecture: DccArchitecture,
+    /// How the causal unit encodes the copies.
+    pub(crate) counterfactuals: Counterfactuals,
+    /// The (l − 1)/2 convolutions.
+    pub(crate) encoder: ConvStack,
     /// W_ih on the encoder output, with b_ih.
-    recurrent_latent: Linear,
+    pub(crate) recurrent_latent: Linear,
     /// `[5 × 768]`: W_ih's columns of the last-action one-hot.
-    recurrent_action: Vec<f32>,
+    pub(crate) recurrent_action: Vec<f32>,
     /// W_hh with b_hh.
-    recurrent_hidden: Linear,
-    comm: [CommLayer; 2],
-    adv: Linear,
-    state: Linear,
+    pub(crate) recurrent_hidden: Linear,
+    /// The request and the reply layer.
+    pub(crate) comm: [CommLayer; 2],
+    /// Advantage head (5 actions).
+    pub(crate) adv: Linear,
+    /// State-value head.
+    pub(crate) state: Linear,
 }
 
 /// Reusable buffers of one network step; the outputs are public.
@@ -96,47 +77,22 @@ pub struct DccBuffers {
     pub q: Vec<f32>,
     /// Greedy action index of each agent (after [`DccNetwork::q_values`]).
     pub greedy: Vec<u8>,
-    sample_agent: Vec<u32>,
-    own_sample: Vec<usize>,
-    observations: Vec<f32>,
-    latent: Vec<f32>,
-    hidden_gates: Vec<f32>,
-    sample_hidden: Vec<f32>,
-    sample_adv: Vec<f32>,
-    sample_state: Vec<f32>,
-    sample_greedy: Vec<u8>,
-    own_greedy: Vec<u8>,
-    without_greedy: Vec<u8>,
-    round: Round,
-    receivers: Vec<u32>,
-    receiver_offsets: Vec<usize>,
-    normed: Vec<f32>,
-    gathered: Vec<f32>,
-    query: Vec<f32>,
-    key_h: Vec<f32>,
-    value_h: Vec<f32>,
-    keys: Vec<f32>,
-    values: Vec<f32>,
-    attended: Vec<f32>,
-    aggregated: Vec<f32>,
-    receiver_hidden: Vec<f32>,
-    updated: Vec<f32>,
-    gates: Vec<f32>,
-    scores: Vec<f32>,
-    edits: Vec<InputEdit>,
-    own_latent: Vec<f32>,
-    edit_latent: Vec<f32>,
-    edit_cache: EditCache,
+    /// Scratch of the decision causal unit.
+    pub(crate) causal: CausalBuffers,
+    /// Scratch of the message rounds.
+    pub(crate) rounds: RoundBuffers,
+    head_adv: Vec<f32>,
+    head_state: Vec<f32>,
 }
 
 impl DccBuffers {
     /// Observations encoded in the last step (agents plus counterfactual copies).
     pub fn samples(&self) -> usize {
-        self.sample_agent.len()
+        self.causal.samples()
     }
 }
 
-fn tensor<'a>(w: &'a DccWeights, name: &str) -> &'a [f32] {
+pub(crate) fn tensor<'a>(w: &'a DccWeights, name: &str) -> &'a [f32] {
     w.get(name)
         .unwrap_or_else(|| panic!("checked weights lack `{name}`"))
 }
@@ -145,166 +101,6 @@ fn tensor<'a>(w: &'a DccWeights, name: &str) -> &'a [f32] {
 /// (dc + r)·(2r + 1), the reference's column-major convention.
 pub fn position_index(dr: i32, dc: i32, radius: i32) -> usize {
     ((dr + radius) + (dc + radius) * (2 * radius + 1)) as usize
-}
-
-impl CommLayer {
-    fn new(w: &DccWeights, prefix: &str, cells: usize) -> Result<Self, InferenceError> {
-        let t = |n: &str| tensor(w, &format!("{prefix}.{n}"));
-        let m = HEADS * HEAD_DIM;
-        let inputs = HIDDEN + POSITION_EMBEDDING;
-        let embed = Linear::from_torch(
-            t("position_embeddings.weight"),
-            Some(t("position_embeddings.bias")),
-            POSITION_EMBEDDING,
-            cells,
-        )?;
-        // The embedding of every one-hot: the identity matrix through the layer.
-        let mut identity = vec![0.0; cells * cells];
-        for c in 0..cells {
-            identity[c * cells + c] = 1.0;
-        }
-        let mut embeddings = vec![0.0; cells * POSITION_EMBEDDING];
-        embed.forward(&identity, cells, &mut embeddings);
-        let key = Linear::from_torch(
-            t("message_key.weight"),
-            Some(t("message_key.bias")),
-            m,
-            inputs,
-        )?;
-        let value = Linear::from_torch(
-            t("message_value.weight"),
-            Some(t("message_value.bias")),
-            m,
-            inputs,
-        )?;
-        let mut key_position = vec![0.0; cells * m];
-        key.input_slice(HIDDEN..inputs, true)
-            .forward(&embeddings, cells, &mut key_position);
-        let mut value_position = vec![0.0; cells * m];
-        value
-            .input_slice(HIDDEN..inputs, true)
-            .forward(&embeddings, cells, &mut value_position);
-        Ok(Self {
-            norm: LayerNorm::new(t("norm.weight"), t("norm.bias"), LayerNorm::DEFAULT_EPS)?,
-            query: Linear::from_torch(
-                t("hidden_query.weight"),
-                Some(t("hidden_query.bias")),
-                m,
-                HIDDEN,
-            )?,
-            key_hidden: key.input_slice(0..HIDDEN, false),
-            value_hidden: value.input_slice(0..HIDDEN, false),
-            key_position,
-            value_position,
-            head_agg: Linear::from_torch(t("head_agg.weight"), Some(t("head_agg.bias")), m, m)?,
-            update: GruCell::from_torch(
-                t("update.weight_ih"),
-                t("update.weight_hh"),
-                t("update.bias_ih"),
-                t("update.bias_hh"),
-                m,
-                HIDDEN,
-            )?,
-        })
-    }
-
-    /// One round: every receiver attends over its senders and updates its hidden state;
-    /// agents that hear nobody keep theirs.
-    fn run(
-        &self,
-        round: &Round,
-        positions: &[Cell],
-        radius: i32,
-        hidden: &mut [f32],
-        b: &mut DccBuffers,
-    ) {
-        let n = positions.len();
-        let m = HEADS * HEAD_DIM;
-        b.receivers.clear();
-        b.receiver_offsets.clear();
-        b.receiver_offsets.push(0);
-        for r in 0..n {
-            let count = round.senders_of(r).len();
-            if count > 0 {
-                b.receivers.push(r as u32);
-                b.receiver_offsets
-                    .push(b.receiver_offsets.last().unwrap() + count);
-            }
-        }
-        let rc = b.receivers.len();
-        if rc == 0 {
-            return;
-        }
-        b.normed.resize(n * HIDDEN, 0.0);
-        self.norm.forward(hidden, &mut b.normed);
-        b.key_h.resize(n * m, 0.0);
-        b.value_h.resize(n * m, 0.0);
-        self.key_hidden.forward(&b.normed, n, &mut b.key_h);
-        self.value_hidden.forward(&b.normed, n, &mut b.value_h);
-        b.gathered.resize(rc * HIDDEN, 0.0);
-        b.receiver_hidden.resize(rc * HIDDEN, 0.0);
-        for (k, &r) in b.receivers.iter().enumerate() {
-            let r = r as usize;
-            b.gathered[k * HIDDEN..(k + 1) * HIDDEN]
-                .copy_from_slice(&b.normed[r * HIDDEN..(r + 1) * HIDDEN]);
-            b.receiver_hidden[k * HIDDEN..(k + 1) * HIDDEN]
-                .copy_from_slice(&hidden[r * HIDDEN..(r + 1) * HIDDEN]);
-        }
-        b.query.resize(rc * m, 0.0);
-        self.query.forward(&b.gathered, rc, &mut b.query);
-        let pairs = round.len();
-        b.keys.resize(pairs * m, 0.0);
-        b.values.resize(pairs * m, 0.0);
-        let mut p = 0;
-        for &r in &b.receivers {
-            let to = positions[r as usize];
-            for &s in round.senders_of(r as usize) {
-                let from = positions[s as usize];
-                let idx = position_index(to.row - from.row, to.col - from.col, radius);
-                let s = s as usize;
-                let (kd, vd) = (
-                    &mut b.keys[p * m..(p + 1) * m],
-                    &mut b.values[p * m..(p + 1) * m],
-                );
-                let (kh, vh) = (&b.key_h[s * m..(s + 1) * m], &b.value_h[s * m..(s + 1) * m]);
-                let (kp, vp) = (
-                    &self.key_position[idx * m..(idx + 1) * m],
-                    &self.value_position[idx * m..(idx + 1) * m],
-                );
-                for c in 0..m {
-                    kd[c] = kh[c] + kp[c];
-                    vd[c] = vh[c] + vp[c];
-                }
-                p += 1;
-            }
-        }
-        b.attended.resize(rc * m, 0.0);
-        attend_senders(
-            &b.query,
-            &b.keys,
-            &b.values,
-            &b.receiver_offsets,
-            HEADS,
-            HEAD_DIM,
-            &mut b.scores,
-            &mut b.attended,
-        );
-        b.aggregated.resize(rc * m, 0.0);
-        self.head_agg.forward(&b.attended, rc, &mut b.aggregated);
-        b.updated.resize(rc * HIDDEN, 0.0);
-        self.update.forward(
-            &b.aggregated,
-            &b.receiver_hidden,
-            rc,
-            &mut b.gates,
-            &mut b.updated,
-        );
-        for (k, &r) in b.receivers.iter().enumerate() {
-            let r = r as usize;
-            hidden[r * HIDDEN..(r + 1) * HIDDEN]
-                .copy_from_slice(&b.updated[k * HIDDEN..(k + 1) * HIDDEN]);
-        }
-    }
 }
 
 impl DccNetwork {
@@ -413,219 +209,21 @@ impl DccNetwork {
         self.q_values(b);
     }
 
-    /// Encoder → GRU for every agent and (under [`CommunicationScope::Causal`]) for every
-    /// counterfactual copy — agent i's observation with neighbour j's cell cleared in the
-    /// agents channel — in one batch; then the request pairs: eq. 2.1 (the copies' greedy
-    /// actions against the agent's own) or the nearest agents in view. Leaves the agents'
-    /// pre-communication hidden states in `b.hidden` and the pairs in `b.pairs`.
-    pub fn select_requests(
-        &self,
-        input: &StepInput<'_>,
-        scope: CommunicationScope,
-        parallelism: &Parallelism,
-        b: &mut DccBuffers,
-    ) {
-        let n = input.positions.len();
-        let obs_len = self.architecture.observation_len();
-        let l = self.architecture.fov.side() as usize;
-        let radius = self.architecture.radius();
-        assert_eq!(
-            input.observations.len(),
-            n * obs_len,
-            "observation buffer does not fit {n} agents at fov {l}"
-        );
-        assert_eq!(
-            input.hidden.len(),
-            n * HIDDEN,
-            "hidden state does not fit {n} agents"
-        );
-        let causal = scope == CommunicationScope::Causal;
-        // Samples: each agent's own observation, followed by its counterfactual copies.
-        b.sample_agent.clear();
-        b.own_sample.clear();
-        for i in 0..n {
-            b.own_sample.push(b.sample_agent.len());
-            b.sample_agent.push(i as u32);
-            if causal {
-                let count = (input.neighbour_offsets[i + 1] - input.neighbour_offsets[i]) as usize;
-                b.sample_agent.extend(std::iter::repeat_n(i as u32, count));
-            }
-        }
-        let samples = b.sample_agent.len();
-        b.latent.resize(samples * HIDDEN, 0.0);
-        if causal && self.counterfactuals == Counterfactuals::Delta {
-            b.edits.clear();
-            for i in 0..n {
-                let p = input.positions[i];
-                let (first, last) = (
-                    input.neighbour_offsets[i] as usize,
-                    input.neighbour_offsets[i + 1] as usize,
-                );
-                for &j in &input.neighbours[first..last] {
-                    let q = input.positions[j as usize];
-                    let (wr, wc) = (q.row - p.row + radius, q.col - p.col + radius);
-                    debug_assert!(wr >= 0 && wc >= 0 && (wr as usize) < l && (wc as usize) < l);
-                    b.edits.push(InputEdit {
-                        sample: i as u32,
-                        channel: 0,
-                        row: wr as u16,
-                        col: wc as u16,
-                        value: 0.0,
-                    });
-                }
-            }
-            b.own_latent.resize(n * HIDDEN, 0.0);
-            b.edit_latent.resize(b.edits.len() * HIDDEN, 0.0);
-            self.encoder.forward_with_edits(
-                input.observations,
-                n,
-                &b.edits,
-                &mut b.own_latent,
-                &mut b.edit_latent,
-                &mut b.edit_cache,
-                parallelism,
-            );
-            // Sample order: each agent's own encoding, then its copies (edits are in the same order).
-            let mut e = 0;
-            for i in 0..n {
-                let s0 = b.own_sample[i];
-                b.latent[s0 * HIDDEN..(s0 + 1) * HIDDEN]
-                    .copy_from_slice(&b.own_latent[i * HIDDEN..(i + 1) * HIDDEN]);
-                let count = (input.neighbour_offsets[i + 1] - input.neighbour_offsets[i]) as usize;
-                b.latent[(s0 + 1) * HIDDEN..(s0 + 1 + count) * HIDDEN]
-                    .copy_from_slice(&b.edit_latent[e * HIDDEN..(e + count) * HIDDEN]);
-                e += count;
-            }
-        } else {
-            b.observations.resize(samples * obs_len, 0.0);
-            for i in 0..n {
-                let own = &input.observations[i * obs_len..(i + 1) * obs_len];
-                let s0 = b.own_sample[i];
-                b.observations[s0 * obs_len..(s0 + 1) * obs_len].copy_from_slice(own);
-                if !causal {
-                    continue;
-                }
-                let p = input.positions[i];
-                let first = input.neighbour_offsets[i] as usize;
-                let last = input.neighbour_offsets[i + 1] as usize;
-                for (k, &j) in input.neighbours[first..last].iter().enumerate() {
-                    let s = s0 + 1 + k;
-                    let dst = &mut b.observations[s * obs_len..(s + 1) * obs_len];
-                    dst.copy_from_slice(own);
-                    let q = input.positions[j as usize];
-                    let (wr, wc) = (q.row - p.row + radius, q.col - p.col + radius);
-                    debug_assert!(wr >= 0 && wc >= 0 && (wr as usize) < l && (wc as usize) < l);
-                    dst[wr as usize * l + wc as usize] = 0.0;
-                }
-            }
-            self.encoder
-                .forward(&b.observations, samples, &mut b.latent, parallelism);
-        }
-        // W_hh h + b_hh is shared by an agent's copies: once per agent.
-        let gates = 3 * HIDDEN;
-        b.hidden_gates.resize(n * gates, 0.0);
-        self.recurrent_hidden
-            .forward(input.hidden, n, &mut b.hidden_gates);
-        b.sample_hidden.resize(samples * HIDDEN, 0.0);
-        {
-            let (latent, agents, hg) = (&b.latent, &b.sample_agent, &b.hidden_gates);
-            let chunk_rows = gru_chunk_rows(samples);
-            parallelism.for_each_chunk_mut(&mut b.sample_hidden, chunk_rows * HIDDEN, |c, out| {
-                let first = c * chunk_rows;
-                let rows = out.len() / HIDDEN;
-                with_scratch(|gi| {
-                    gi.resize(rows * gates, 0.0);
-                    self.recurrent_latent.forward(
-                        &latent[first * HIDDEN..(first + rows) * HIDDEN],
-                        rows,
-                        gi,
-                    );
-                    for r in 0..rows {
-                        let i = agents[first + r] as usize;
-                        let g = &mut gi[r * gates..(r + 1) * gates];
-                        if let Some(a) = input.last_actions[i] {
-                            let col =
-                                &self.recurrent_action[a.index() * gates..(a.index() + 1) * gates];
-                            for (x, w) in g.iter_mut().zip(col) {
-                                *x += w;
-                            }
-                        }
-                        GruCell::combine(
-                            g,
-                            &hg[i * gates..(i + 1) * gates],
-                            &input.hidden[i * HIDDEN..(i + 1) * HIDDEN],
-                            &mut out[r * HIDDEN..(r + 1) * HIDDEN],
-                        );
-                    }
-                });
-            });
-        }
-        b.hidden.resize(n * HIDDEN, 0.0);
-        for i in 0..n {
-            let s = b.own_sample[i];
-            b.hidden[i * HIDDEN..(i + 1) * HIDDEN]
-                .copy_from_slice(&b.sample_hidden[s * HIDDEN..(s + 1) * HIDDEN]);
-        }
-        b.pairs.clear();
-        match scope {
-            CommunicationScope::Causal => {
-                dueling(
-                    &self.adv,
-                    &self.state,
-                    &b.sample_hidden,
-                    samples,
-                    &mut b.sample_adv,
-                    &mut b.sample_state,
-                    &mut b.sample_greedy,
-                    None,
-                );
-                b.own_greedy.clear();
-                b.own_greedy
-                    .extend(b.own_sample.iter().map(|&s| b.sample_greedy[s]));
-                b.without_greedy.clear();
-                for i in 0..n {
-                    let count =
-                        (input.neighbour_offsets[i + 1] - input.neighbour_offsets[i]) as usize;
-                    let s0 = b.own_sample[i];
-                    b.without_greedy
-                        .extend_from_slice(&b.sample_greedy[s0 + 1..s0 + 1 + count]);
-                }
-                causal_requests(
-                    input.neighbour_offsets,
-                    input.neighbours,
-                    &b.own_greedy,
-                    &b.without_greedy,
-                    &mut b.pairs,
-                );
-            }
-            CommunicationScope::Broadcast => {
-                nearest_requests(
-                    input.neighbour_offsets,
-                    input.neighbours,
-                    input.positions,
-                    BROADCAST_LIMIT,
-                    &mut b.pairs,
-                );
-            }
-        }
-    }
-
     /// The request round (i → j for each pair) and the reply round (j → i), each updating
     /// the hidden state of the agents that received a message (`b.hidden`, in place).
     pub fn communicate(&self, positions: &[Cell], b: &mut DccBuffers) {
         if b.pairs.is_empty() {
             return;
         }
-        let n = positions.len();
         let radius = self.architecture.radius();
-        let mut hidden = std::mem::take(&mut b.hidden);
-        let mut round = std::mem::take(&mut b.round);
-        for (layer, reply) in self.comm.iter().zip([false, true]) {
-            round.fill(&b.pairs, n, reply);
-            layer.run(&round, positions, radius, &mut hidden, b);
-        }
-        b.round = round;
-        b.hidden = hidden;
+        run_rounds(
+            &self.comm,
+            &b.pairs,
+            positions,
+            radius,
+            &mut b.hidden,
+            &mut b.rounds,
+        );
     }
 
     /// Q-values of the agents' hidden states (`b.q`) and the greedy actions (`b.greedy`).
@@ -637,8 +235,8 @@ impl DccNetwork {
             &self.state,
             &b.hidden,
             n,
-            &mut b.sample_adv,
-            &mut b.sample_state,
+            &mut b.head_adv,
+            &mut b.head_state,
             &mut b.greedy,
             Some(&mut q),
         );
@@ -648,7 +246,7 @@ impl DccNetwork {
 
 /// Q = (V + A) − mean(A) (the reference's order of operations) and the greedy action of each row.
 #[allow(clippy::too_many_arguments)]
-fn dueling(
+pub(crate) fn dueling(
     adv: &Linear,
     state: &Linear,
     hidden: &[f32],
@@ -675,5 +273,278 @@ fn dueling(
     if let Some(q) = q_out {
         q.clear();
         q.extend_from_slice(&adv_out[..rows * ACTIONS]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use panofleet_engine::fov::Fov;
+
+    use super::*;
+
+    /// A tick made by hand: agents on an open map, FOV 3, each agent's window holding the
+    /// other agents in channel 0, no obstacles, and heuristic bits that depend on the agent
+    /// (so that agents differ); the neighbour lists are the agents within Chebyshev distance 1.
+    struct Tick {
+        positions: Vec<Cell>,
+        observations: Vec<f32>,
+        offsets: Vec<u32>,
+        neighbours: Vec<u32>,
+        last_actions: Vec<Option<Action>>,
+        hidden: Vec<f32>,
+    }
+
+    fn tick(cells: &[(i32, i32)], hidden_seed: u32) -> Tick {
+        let fov = Fov::new(3).unwrap();
+        let (l, len) = (3usize, fov.observation_len());
+        let positions: Vec<Cell> = cells.iter().map(|&(r, c)| Cell::new(r, c)).collect();
+        let n = positions.len();
+        let mut observations = vec![0.0; n * len];
+        let (mut offsets, mut neighbours) = (vec![0u32], Vec::new());
+        for (i, p) in positions.iter().enumerate() {
+            let obs = &mut observations[i * len..(i + 1) * len];
+            for (j, q) in positions.iter().enumerate() {
+                let (dr, dc) = (q.row - p.row, q.col - p.col);
+                if j != i && dr.abs() <= 1 && dc.abs() <= 1 {
+                    obs[(dr + 1) as usize * l + (dc + 1) as usize] = 1.0;
+                    neighbours.push(j as u32);
+                }
+            }
+            offsets.push(neighbours.len() as u32);
+            for k in 0..4 * l * l {
+                obs[2 * l * l + k] = ((k + 3 * i) % 5 == 0) as u8 as f32;
+            }
+        }
+        let hidden = (0..n * HIDDEN)
+            .map(|k| {
+                (((k as u32).wrapping_mul(2_654_435_761) ^ hidden_seed) % 1000) as f32 / 2000.0
+                    - 0.25
+            })
+            .collect();
+        Tick {
+            positions,
+            observations,
+            offsets,
+            neighbours,
+            last_actions: (0..n).map(|i| Action::from_index(i % 5)).collect(),
+            hidden,
+        }
+    }
+
+    impl Tick {
+        fn input(&self) -> StepInput<'_> {
+            StepInput {
+                observations: &self.observations,
+                positions: &self.positions,
+                neighbour_offsets: &self.offsets,
+                neighbours: &self.neighbours,
+                last_actions: &self.last_actions,
+                hidden: &self.hidden,
+            }
+        }
+
+        /// Agent `i` alone, its observation as given (its neighbours' cells left in).
+        fn alone(&self, i: usize, clear: Option<Cell>) -> Tick {
+            let len = 6 * 9;
+            let mut observations = self.observations[i * len..(i + 1) * len].to_vec();
+            if let Some(q) = clear {
+                let p = self.positions[i];
+                observations[((q.row - p.row + 1) * 3 + q.col - p.col + 1) as usize] = 0.0;
+            }
+            Tick {
+                positions: vec![self.positions[i]],
+                observations,
+                offsets: vec![0, 0],
+                neighbours: Vec::new(),
+                last_actions: vec![self.last_actions[i]],
+                hidden: self.hidden[i * HIDDEN..(i + 1) * HIDDEN].to_vec(),
+            }
+        }
+    }
+
+    fn network(seed: u64) -> DccNetwork {
+        DccNetwork::new(&DccWeights::random(Fov::new(3).unwrap(), seed)).unwrap()
+    }
+
+    /// The pre-communication greedy action of a lone agent (no neighbours, no messages).
+    fn lone_greedy(net: &DccNetwork, t: &Tick) -> u8 {
+        let mut b = DccBuffers::default();
+        net.select_requests(
+            &t.input(),
+            CommunicationScope::Causal,
+            &Parallelism::serial(),
+            &mut b,
+        );
+        assert!(b.pairs.is_empty());
+        net.q_values(&mut b);
+        b.greedy[0]
+    }
+
+    #[test]
+    fn position_indices_are_the_references_column_major_ones() {
+        assert_eq!(position_index(-1, -1, 1), 0);
+        assert_eq!(position_index(0, -1, 1), 1);
+        assert_eq!(position_index(1, -1, 1), 2);
+        assert_eq!(position_index(-1, 0, 1), 3);
+        assert_eq!(position_index(0, 0, 1), 4);
+        assert_eq!(position_index(1, 1, 1), 8);
+        assert_eq!(position_index(4, 4, 4), 80);
+    }
+
+    #[test]
+    fn an_agent_requests_from_exactly_the_neighbours_whose_removal_changes_its_action() {
+        // Eq. 2.1 against copies built by hand and run alone.
+        let (mut asked, mut not_asked) = (0, 0);
+        for seed in 0..12 {
+            let mut net = network(seed);
+            net.set_counterfactuals(Counterfactuals::Full);
+            let t = tick(&[(3, 3), (3, 4), (4, 3), (2, 2)], seed as u32);
+            let mut b = DccBuffers::default();
+            net.select_requests(
+                &t.input(),
+                CommunicationScope::Causal,
+                &Parallelism::serial(),
+                &mut b,
+            );
+            for i in 0..t.positions.len() {
+                let own = lone_greedy(&net, &t.alone(i, None));
+                let first = t.offsets[i] as usize..t.offsets[i + 1] as usize;
+                for &j in &t.neighbours[first] {
+                    let without = lone_greedy(&net, &t.alone(i, Some(t.positions[j as usize])));
+                    let requested = b.pairs.contains(&(i as u32, j));
+                    assert_eq!(requested, without != own, "seed {seed}: {i} → {j}");
+                    if requested {
+                        asked += 1;
+                    } else {
+                        not_asked += 1;
+                    }
+                }
+            }
+        }
+        assert!(asked > 0 && not_asked > 0, "{asked} asked, {not_asked} not");
+    }
+
+    #[test]
+    fn delta_and_full_counterfactuals_give_the_same_pairs_and_q_values() {
+        let t = tick(&[(3, 3), (3, 4), (4, 3), (4, 4), (1, 1)], 7);
+        let run = |mode| {
+            let mut net = network(3);
+            net.set_counterfactuals(mode);
+            let mut b = DccBuffers::default();
+            net.step(
+                &t.input(),
+                CommunicationScope::Causal,
+                &Parallelism::serial(),
+                &mut b,
+            );
+            (b.pairs.clone(), b.q.clone(), b.samples())
+        };
+        let (delta, full) = (run(Counterfactuals::Delta), run(Counterfactuals::Full));
+        assert_eq!(delta.0, full.0);
+        assert_eq!(
+            (delta.2, full.2),
+            (5 + 12, 5 + 12),
+            "agents plus one copy per neighbour"
+        );
+        for (a, b) in delta.1.iter().zip(&full.1) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn messages_change_only_the_agents_that_hear_someone() {
+        for seed in 0..8 {
+            let net = network(seed);
+            let t = tick(&[(3, 3), (3, 4), (4, 3), (0, 6)], 11);
+            let mut b = DccBuffers::default();
+            net.select_requests(
+                &t.input(),
+                CommunicationScope::Causal,
+                &Parallelism::serial(),
+                &mut b,
+            );
+            let before = b.hidden.clone();
+            net.communicate(&t.positions, &mut b);
+            for i in 0..4u32 {
+                let hears = b.pairs.iter().any(|&(x, y)| x == i || y == i);
+                let row = i as usize * HIDDEN..(i as usize + 1) * HIDDEN;
+                assert_eq!(
+                    b.hidden[row.clone()] != before[row],
+                    hears,
+                    "seed {seed} agent {i}"
+                );
+            }
+            // The far agent has no neighbour: it never talks.
+            assert!(b.pairs.iter().all(|&(x, y)| x != 3 && y != 3));
+        }
+    }
+
+    #[test]
+    fn broadcast_asks_the_nearest_three_agents_in_view() {
+        let net = network(1);
+        let t = tick(&[(3, 3), (3, 4), (4, 4), (2, 2), (2, 3), (6, 6)], 1);
+        let mut b = DccBuffers::default();
+        net.select_requests(
+            &t.input(),
+            CommunicationScope::Broadcast,
+            &Parallelism::serial(),
+            &mut b,
+        );
+        assert_eq!(b.samples(), 6, "no counterfactual copies");
+        let of = |i: u32| -> Vec<u32> {
+            b.pairs
+                .iter()
+                .filter(|(x, _)| *x == i)
+                .map(|(_, y)| *y)
+                .collect()
+        };
+        let mut first = of(0);
+        first.sort();
+        assert_eq!(first.len(), 3);
+        // Agent 0 at (3, 3) sees 1, 2, 3, 4; (2, 2) and (4, 4) are diagonal, (3, 4) and
+        // (2, 3) adjacent: the two adjacent ones are among the three.
+        assert!(first.contains(&1) && first.contains(&4), "{first:?}");
+        assert!(of(5).is_empty());
+    }
+
+    #[test]
+    fn the_head_is_value_plus_advantage_minus_the_mean_advantage() {
+        let w = DccWeights::random(Fov::new(3).unwrap(), 5);
+        let net = DccNetwork::new(&w).unwrap();
+        let t = tick(&[(3, 3), (3, 4)], 2);
+        let mut b = DccBuffers::default();
+        net.step(
+            &t.input(),
+            CommunicationScope::Causal,
+            &Parallelism::serial(),
+            &mut b,
+        );
+        let (aw, ab) = (w.get("adv.weight").unwrap(), w.get("adv.bias").unwrap());
+        let (sw, sb) = (w.get("state.weight").unwrap(), w.get("state.bias").unwrap());
+        for i in 0..2 {
+            let h = &b.hidden[i * HIDDEN..(i + 1) * HIDDEN];
+            let dot = |row: &[f32]| {
+                row.iter()
+                    .zip(h)
+                    .map(|(a, x)| *a as f64 * *x as f64)
+                    .sum::<f64>()
+            };
+            let adv: Vec<f64> = (0..ACTIONS)
+                .map(|a| dot(&aw[a * HIDDEN..(a + 1) * HIDDEN]) + ab[a] as f64)
+                .collect();
+            let v = dot(sw) + sb[0] as f64;
+            let mean = adv.iter().sum::<f64>() / ACTIONS as f64;
+            for (a, adv_a) in adv.iter().enumerate() {
+                let q = b.q[i * ACTIONS + a] as f64;
+                assert!(
+                    (q - (v + adv_a - mean)).abs() < 1e-4,
+                    "agent {i} action {a}"
+                );
+            }
+            let best = (0..ACTIONS)
+                .max_by(|&x, &y| adv[x].partial_cmp(&adv[y]).unwrap())
+                .unwrap();
+            assert_eq!(b.greedy[i] as usize, best);
+        }
     }
 }

@@ -1,0 +1,182 @@
+//! Checks of a scene's settings that parsing alone cannot make and that do not need the map:
+//! episode, world geometry, robot body and motion, physics, obstacles in metres, rewards,
+//! IMUs and cameras. Each error is located at its field.
+
+use super::SceneError;
+use super::model::{ObstacleSpec, Scene};
+use crate::resources::RobotModel;
+
+impl Scene {
+    /// Checks the settings that do not need the map.
+    pub(crate) fn validate_settings(&self) -> Result<(), SceneError> {
+        self.validate_episode()?;
+        self.validate_world()?;
+        self.validate_robot()?;
+        self.validate_obstacles()?;
+        self.validate_rewards()?;
+        super::validate_imus(self)?;
+        super::validate_cameras(self)
+    }
+
+    /// Episode length.
+    fn validate_episode(&self) -> Result<(), SceneError> {
+        if self.max_steps == 0 {
+            return Err(self.error("max_steps", "max_steps must be at least 1", "use e.g. 256"));
+        }
+        Ok(())
+    }
+
+    /// Cell size, tick length, room and wall heights.
+    fn validate_world(&self) -> Result<(), SceneError> {
+        if !(self.cell_size > 0.0 && self.cell_size.is_finite()) {
+            return Err(self.error(
+                "cell_size",
+                format!(
+                    "cell_size must be a positive number of metres, found {}",
+                    self.cell_size
+                ),
+                "use e.g. 1.0",
+            ));
+        }
+        if !(self.tick_seconds > 0.0 && self.tick_seconds.is_finite()) {
+            return Err(self.error(
+                "tick_seconds",
+                format!("tick_seconds must be positive, found {}", self.tick_seconds),
+                "use e.g. 1.0",
+            ));
+        }
+        if !(self.room_height > 0.0) {
+            return Err(self.error(
+                "room_height",
+                "room_height must be positive",
+                "use e.g. 2.5 (metres)",
+            ));
+        }
+        if let Some(h) = self.walls.height
+            && !(h > 0.0)
+        {
+            return Err(self.error(
+                "walls.height",
+                "wall height must be positive",
+                "use e.g. 2.5 (metres)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The robot body, its speeds against the tick, and the physics check.
+    fn validate_robot(&self) -> Result<(), SceneError> {
+        let r = &self.robot;
+        if !(r.radius > 0.0 && r.radius < self.cell_size) {
+            return Err(self.error(
+                "robot.radius",
+                format!(
+                    "the robot radius must be in (0, cell_size = {}) metres, found {}",
+                    self.cell_size, r.radius
+                ),
+                "use e.g. 0.3 for 1 m cells",
+            ));
+        }
+        if !(r.height > 0.0) {
+            return Err(self.error(
+                "robot.height",
+                "the robot height must be positive",
+                "use e.g. 0.5 (metres)",
+            ));
+        }
+        if !(r.max_speed > 0.0) {
+            return Err(self.error(
+                "robot.max_speed",
+                "max_speed must be positive",
+                "use e.g. 2.0 (m/s)",
+            ));
+        }
+        if !(r.max_yaw_rate > 0.0) {
+            return Err(self.error(
+                "robot.max_yaw_rate",
+                "max_yaw_rate must be positive",
+                "use e.g. 6.28 (rad/s)",
+            ));
+        }
+        let needed = crate::motion::tick_seconds_needed(
+            r.model,
+            self.cell_size,
+            r.max_speed,
+            r.max_yaw_rate,
+        );
+        if self.tick_seconds < needed {
+            let what = match r.model {
+                RobotModel::Holonomic => "a move of one cell",
+                RobotModel::DifferentialDrive => "a half turn plus a move of one cell",
+            };
+            return Err(self.error(
+                "tick_seconds",
+                format!("{what} takes {needed:.3} s at max_speed {} m/s and max_yaw_rate {} rad/s, longer than the tick ({} s)", r.max_speed, r.max_yaw_rate, self.tick_seconds),
+                format!("raise tick_seconds to at least {needed:.3} or raise the robot's speeds"),
+            ));
+        }
+        if self.physics.enabled && self.physics.substeps == 0 {
+            return Err(self.error(
+                "physics.substeps",
+                "substeps must be at least 1",
+                "use e.g. 8",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Obstacles in metres: corners, radii and heights.
+    fn validate_obstacles(&self) -> Result<(), SceneError> {
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let (height, ok, what) = match o {
+                ObstacleSpec::Box {
+                    min, max, height, ..
+                } => (
+                    *height,
+                    min.0 < max.0 && min.1 < max.1,
+                    "a box needs min < max in x and y",
+                ),
+                ObstacleSpec::Circle { radius, height, .. } => {
+                    (*height, *radius > 0.0, "a circle needs a positive radius")
+                }
+            };
+            if !ok {
+                return Err(self.error(
+                    &format!("obstacles[{i}]"),
+                    what,
+                    "fix the corners or radius (metres)",
+                ));
+            }
+            if !(height > 0.0) {
+                return Err(self.error(
+                    &format!("obstacles[{i}].height"),
+                    "obstacle height must be positive",
+                    "use e.g. 1.0 (metres)",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Every reward is a finite number.
+    fn validate_rewards(&self) -> Result<(), SceneError> {
+        let rw = &self.rewards;
+        if [
+            rw.step,
+            rw.stay_on_goal,
+            rw.stay_off_goal,
+            rw.collision,
+            rw.finish,
+        ]
+        .iter()
+        .any(|v| !v.is_finite())
+        {
+            return Err(self.error(
+                "rewards",
+                "rewards must be finite numbers",
+                "use numbers such as -0.075",
+            ));
+        }
+        Ok(())
+    }
+}

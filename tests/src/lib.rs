@@ -7,26 +7,41 @@ use bevy_ecs::prelude::*;
 use panofleet::engine::map::{Origin, parse_ascii_rows};
 use panofleet::prelude::*;
 
-/// The reference data folder: `$PANOFLEET_SHARED`, else `../shared` beside the checkout.
-/// `None` (with a message) when absent; a panic when absent and `CI` is set.
-pub fn shared_dir() -> Option<PathBuf> {
+/// The full reference data folder: `$PANOFLEET_SHARED`, else `../shared` beside the checkout,
+/// for the `*_full_set` tests. Those are compiled as ignored (`cfg(not(shared_data))`, see
+/// tests/build.rs) when the folder was not there at build time; if it has gone since, this
+/// panics naming where it looked.
+pub fn shared_dir() -> PathBuf {
     let dir = std::env::var_os("PANOFLEET_SHARED")
+        .filter(|d| !d.is_empty())
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared"));
-    if dir.join("README.md").exists() {
-        return Some(dir);
-    }
-    if std::env::var_os("CI").is_some() {
-        panic!(
-            "reference data not found at {} (set PANOFLEET_SHARED); CI requires it",
-            dir.display()
-        );
-    }
-    eprintln!(
-        "skipping: reference data not found at {} (set PANOFLEET_SHARED)",
+    assert!(
+        dir.join("README.md").exists(),
+        "reference data not found at {} although it was there when the tests were built; \
+         set PANOFLEET_SHARED, or rebuild the tests (touch tests/build.rs) to run them as ignored",
         dir.display()
     );
-    None
+    dir
+}
+
+/// The full reference set `rel` (e.g. `golden/dcc`) in [`shared_dir`].
+pub fn full_set(rel: &str) -> PathBuf {
+    shared_dir().join(rel)
+}
+
+/// The subset of reference set `rel` shipped in tests/data (see its README), present in every
+/// clone.
+pub fn shipped_set(rel: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("data")
+        .join(rel);
+    assert!(
+        dir.exists(),
+        "{} is missing from the checkout",
+        dir.display()
+    );
+    dir
 }
 
 /// The repository root.

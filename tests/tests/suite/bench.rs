@@ -400,12 +400,12 @@ fn bad_bench_arguments_get_errors_naming_the_flag_and_the_fix() {
 
 #[test]
 fn greedy_on_the_dcc_test_set_passes_the_validator() {
-    let Some(shared) = panofleet_tests::shared_dir() else {
-        return;
-    };
     let out = scratch("dcc");
     let out_s = out.to_string_lossy().to_string();
-    let data = shared.join("data").to_string_lossy().to_string();
+    // The instances shipped in tests/data (the suite reads `<data>/dcc-testset`).
+    let data = panofleet_tests::shipped_set("")
+        .to_string_lossy()
+        .to_string();
     panofleet::cli::run_with_args([
         "panofleet",
         "bench",

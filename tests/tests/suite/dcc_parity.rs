@@ -1,5 +1,6 @@
-//! The DCC network reproduces the reference on every trace in shared/golden/dcc (a new trace
-//! file is a new case): teacher-forced at every step — the trace's observations, positions,
+//! The DCC network reproduces the reference on every trace in `golden/dcc` — the subset in
+//! tests/data, and the full set in ../shared when it is there (a new trace file is a new
+//! case): teacher-forced at every step — the trace's observations, positions,
 //! last actions and hidden state in — Q-values within 1e-4, communication masks and actions
 //! identical; and free-running through the engine from the start, the same trajectory and
 //! rewards.
@@ -20,11 +21,7 @@ struct Trace {
     weights: std::path::PathBuf,
 }
 
-fn traces() -> Vec<Trace> {
-    let Some(shared) = shared_dir() else {
-        return Vec::new();
-    };
-    let dir = shared.join("golden/dcc");
+fn traces(dir: &Path) -> Vec<Trace> {
     let files = files_with_extension(&dir, "json");
     assert!(!files.is_empty(), "no traces in {}", dir.display());
     files
@@ -92,8 +89,22 @@ fn mask_pairs(step: &serde_json::Value) -> Vec<(u32, u32)> {
 }
 
 #[test]
-fn dcc_teacher_forced_q_values_masks_and_actions_match_every_golden_step() {
-    for trace in traces() {
+fn dcc_teacher_forced_q_values_masks_and_actions_match_every_golden_step_of_the_shipped_subset() {
+    teacher_forced(&shipped_set("golden/dcc"));
+}
+
+#[test]
+#[cfg_attr(
+    not(shared_data),
+    ignore = "needs the full reference data (../shared or $PANOFLEET_SHARED when the tests were built); the shipped subset ran instead"
+)]
+fn dcc_teacher_forced_q_values_masks_and_actions_match_every_golden_step_of_the_full_set() {
+    teacher_forced(&full_set("golden/dcc"));
+}
+
+/// Every trace in `dir`, teacher-forced, with both counterfactual encodings.
+fn teacher_forced(dir: &Path) {
+    for trace in traces(dir) {
         let name = trace.file.display();
         let weights = DccWeights::load(&trace.weights, FOV).unwrap_or_else(|e| panic!("{e}"));
         for mode in [Counterfactuals::Delta, Counterfactuals::Full] {
@@ -175,8 +186,22 @@ fn dcc_teacher_forced_q_values_masks_and_actions_match_every_golden_step() {
 }
 
 #[test]
-fn dcc_free_running_episode_follows_the_golden_trajectory_and_rewards() {
-    for trace in traces() {
+fn dcc_free_running_episode_follows_the_golden_trajectory_and_rewards_of_the_shipped_subset() {
+    free_running(&shipped_set("golden/dcc"));
+}
+
+#[test]
+#[cfg_attr(
+    not(shared_data),
+    ignore = "needs the full reference data (../shared or $PANOFLEET_SHARED when the tests were built); the shipped subset ran instead"
+)]
+fn dcc_free_running_episode_follows_the_golden_trajectory_and_rewards_of_the_full_set() {
+    free_running(&full_set("golden/dcc"));
+}
+
+/// Every trace in `dir` played by the engine from its start.
+fn free_running(dir: &Path) {
+    for trace in traces(dir) {
         let name = trace.file.display();
         let steps = trace.json["steps"].as_array().unwrap();
         let mut scene = scene_for_trace(&trace.json, FOV, Boundary::Free);

@@ -1,13 +1,27 @@
 //! The step semantics reproduce the reference environment bit for bit: positions and rewards
-//! after every step of every trace in shared/golden/env (adding a file adds a case).
+//! after every step of every trace in `golden/env` (tests/data, and ../shared when it is
+//! there; adding a file adds a case).
 
 use panofleet::prelude::*;
 use panofleet_tests::*;
 
 #[test]
-fn golden_env_traces_reproduce_exactly() {
-    let Some(shared) = shared_dir() else { return };
-    let files = files_with_extension(&shared.join("golden/env"), "json");
+fn golden_env_traces_reproduce_exactly_on_the_shipped_subset() {
+    check_env_traces(&shipped_set("golden/env"));
+}
+
+#[test]
+#[cfg_attr(
+    not(shared_data),
+    ignore = "needs the full reference data (../shared or $PANOFLEET_SHARED when the tests were built); the shipped subset ran instead"
+)]
+fn golden_env_traces_reproduce_exactly_on_the_full_set() {
+    check_env_traces(&full_set("golden/env"));
+}
+
+/// Every trace in `dir` step by step.
+fn check_env_traces(dir: &std::path::Path) {
+    let files = files_with_extension(dir, "json");
     assert!(!files.is_empty(), "no traces in golden/env");
     for file in files {
         let trace = read_json(&file);

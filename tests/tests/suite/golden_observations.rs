@@ -1,6 +1,7 @@
 //! Observations at l = 9 with the reference's outside-map convention equal the `obs` bit
-//! strings of every trace in shared/golden/dcc at every step, and replaying the traces'
-//! actions through the engine reproduces their positions and rewards.
+//! strings of every trace in `golden/dcc` (the subset in tests/data; the full set in ../shared
+//! when it is there) at every step, and replaying the traces' actions through the engine
+//! reproduces their positions and rewards.
 
 use bevy_ecs::prelude::*;
 use panofleet::prelude::*;
@@ -24,9 +25,22 @@ impl Plugin for CapturePlugin {
 }
 
 #[test]
-fn golden_dcc_observations_match_at_every_step() {
-    let Some(shared) = shared_dir() else { return };
-    let files = files_with_extension(&shared.join("golden/dcc"), "json");
+fn golden_dcc_observations_match_at_every_step_on_the_shipped_subset() {
+    check_observations(&shipped_set("golden/dcc"));
+}
+
+#[test]
+#[cfg_attr(
+    not(shared_data),
+    ignore = "needs the full reference data (../shared or $PANOFLEET_SHARED when the tests were built); the shipped subset ran instead"
+)]
+fn golden_dcc_observations_match_at_every_step_on_the_full_set() {
+    check_observations(&full_set("golden/dcc"));
+}
+
+/// The observations of every trace in `dir`, for 1 and 2 threads.
+fn check_observations(dir: &std::path::Path) {
+    let files = files_with_extension(dir, "json");
     assert!(!files.is_empty(), "no traces in golden/dcc");
     for file in files {
         let trace = read_json(&file);

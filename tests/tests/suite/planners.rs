@@ -10,7 +10,7 @@ use panofleet::systems::metrics::{TrajectoryLog, summarize};
 use panofleet::systems::validation::{GoalRule, PlanReport, validate_episode};
 use panofleet_lacam::{LacamReport, RefineConfig, SearchConfig, StopReason, solve};
 use panofleet_pibt::{GridGraph, PlanningProblem};
-use panofleet_tests::shared_dir;
+use panofleet_tests::shipped_set;
 
 /// The map of `rows`, padded with walls on the right and at the bottom to at least 4×4 (the
 /// smallest map a scene with a 3×3 field of view accepts); coordinates are unchanged.
@@ -378,8 +378,7 @@ fn dcc_instance(dir: &std::path::Path, agents: usize, k: u32) -> Instance {
 
 #[test]
 fn lacam_solves_dcc_40x40_instances_and_the_replay_is_never_reverted() {
-    let Some(shared) = shared_dir() else { return };
-    let dir = shared.join("data/dcc-testset");
+    let dir = shipped_set("dcc-testset");
     for (agents, instances) in [(4, 0..2), (16, 0..2), (32, 0..2), (64, 0..3)] {
         for k in instances {
             let inst = dcc_instance(&dir, agents, k);
@@ -397,8 +396,7 @@ fn lacam_solves_dcc_40x40_instances_and_the_replay_is_never_reverted() {
 
 #[test]
 fn pibt_solves_dcc_40x40_instances() {
-    let Some(shared) = shared_dir() else { return };
-    let dir = shared.join("data/dcc-testset");
+    let dir = shipped_set("dcc-testset");
     for agents in [4, 8, 16] {
         for k in 0..3 {
             solve_and_check(&dcc_instance(&dir, agents, k), "Pibt()", 256);
@@ -413,8 +411,7 @@ fn pibt_solves_dcc_40x40_instances() {
 
 #[test]
 fn pibt_never_makes_a_move_the_step_rules_revert() {
-    let Some(shared) = shared_dir() else { return };
-    let dir = shared.join("data/dcc-testset");
+    let dir = shipped_set("dcc-testset");
     // Crowded instances, solved or not: every joint action is conflict-free.
     for k in 0..3 {
         let inst = dcc_instance(&dir, 64, k);
@@ -429,8 +426,7 @@ fn pibt_never_makes_a_move_the_step_rules_revert() {
 
 #[test]
 fn planners_are_identical_for_any_thread_count_and_depend_on_the_seed() {
-    let Some(shared) = shared_dir() else { return };
-    let inst = dcc_instance(&shared.join("data/dcc-testset"), 32, 0);
+    let inst = dcc_instance(&shipped_set("dcc-testset"), 32, 0);
     for policy in ["Pibt()", "Lacam()"] {
         let hash = |threads: usize, seed: u64| {
             let mut s = scene(&inst, policy, 256);

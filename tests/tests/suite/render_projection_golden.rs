@@ -1,13 +1,14 @@
 //! ERP → perspective views agree with py360convert 1.0.4 (`e2p` and `e2c`, bilinear) on the
-//! golden cases of ../shared/golden/erp/cases.json: mean absolute difference ≤ 1 grey level,
-//! maximum ≤ 8 (issue 5). Every case listed there is checked; adding a case adds a check.
+//! golden cases of `golden/erp/cases.json` — the subset in tests/data, and the full set in
+//! ../shared when it is there: mean absolute difference ≤ 1 grey level, maximum ≤ 8 (issue 5).
+//! Every case listed is checked; adding a case adds a check.
 
 use std::path::Path;
 
 use panofleet::engine::camera::ViewSpec;
 use panofleet::engine::resources::Parallelism;
 use panofleet::systems::render::SamplingMap;
-use panofleet_tests::{read_json, shared_dir};
+use panofleet_tests::{full_set, read_json, shipped_set};
 
 fn load_rgb(path: &Path) -> (u32, u32, Vec<u8>) {
     let img = image::open(path)
@@ -49,9 +50,21 @@ fn fov_pair(v: &serde_json::Value) -> (f32, f32) {
 }
 
 #[test]
-fn e2p_views_match_py360convert_golden_cases() {
-    let Some(shared) = shared_dir() else { return };
-    let dir = shared.join("golden/erp");
+fn e2p_views_match_py360convert_golden_cases_on_the_shipped_subset() {
+    check_e2p(&shipped_set("golden/erp"));
+}
+
+#[test]
+#[cfg_attr(
+    not(shared_data),
+    ignore = "needs the full reference data (../shared or $PANOFLEET_SHARED when the tests were built); the shipped subset ran instead"
+)]
+fn e2p_views_match_py360convert_golden_cases_on_the_full_set() {
+    check_e2p(&full_set("golden/erp"));
+}
+
+/// Every `e2p` case of `dir/cases.json`.
+fn check_e2p(dir: &Path) {
     let cases = read_json(&dir.join("cases.json"));
     let erp = load_rgb(&dir.join(cases["input"].as_str().unwrap()));
     let list = cases["cases"].as_array().unwrap();
@@ -85,9 +98,21 @@ fn e2p_views_match_py360convert_golden_cases() {
 }
 
 #[test]
-fn cube_faces_match_py360convert_e2c() {
-    let Some(shared) = shared_dir() else { return };
-    let dir = shared.join("golden/erp");
+fn cube_faces_match_py360convert_e2c_on_the_shipped_subset() {
+    check_e2c(&shipped_set("golden/erp"));
+}
+
+#[test]
+#[cfg_attr(
+    not(shared_data),
+    ignore = "needs the full reference data (../shared or $PANOFLEET_SHARED when the tests were built); the shipped subset ran instead"
+)]
+fn cube_faces_match_py360convert_e2c_on_the_full_set() {
+    check_e2c(&full_set("golden/erp"));
+}
+
+/// Every `e2c` face `dir/cases.json` lists.
+fn check_e2c(dir: &Path) {
     let cases = read_json(&dir.join("cases.json"));
     let erp = load_rgb(&dir.join(cases["input"].as_str().unwrap()));
     let face_w = cases["e2c"]["face_w"].as_u64().unwrap() as u32;
@@ -101,10 +126,13 @@ fn cube_faces_match_py360convert_e2c() {
         ("D", "down"),
     ];
     let files = cases["e2c"]["files"].as_object().unwrap();
-    assert_eq!(files.len(), 6);
+    assert!(!files.is_empty(), "no e2c faces listed");
     for (face, name) in names {
+        let Some(file) = files.get(face) else {
+            continue;
+        };
         let view = views.iter().find(|v| v.name == name).unwrap();
-        let file = files[face].as_str().unwrap();
+        let file = file.as_str().unwrap();
         let golden = load_rgb(&dir.join(file));
         let (mean, max) = compare(&project(&erp, view), &golden.2);
         eprintln!("{file} ({name}): mean {mean:.3}, max {max}");

@@ -7,16 +7,8 @@ use panofleet_tests::*;
 
 #[test]
 fn every_shipped_scene_builds_and_runs() {
-    let shared = shared_dir();
-    let mut vars = PathVars::default();
-    if let Some(s) = &shared {
-        vars.0.insert(
-            "PANOFLEET_MAPS".into(),
-            s.join("data/movingai/warehouse-10-20-10-2-1")
-                .to_string_lossy()
-                .into_owned(),
-        );
-    }
+    // Every map a shipped scene needs is in the repository (a bare clone runs them all).
+    let vars = PathVars::default();
     let scenes = files_with_extension(&repo_root().join("scenes"), "ron");
     assert!(scenes.len() >= 4, "{scenes:?}");
     for path in scenes {

@@ -165,10 +165,9 @@ fn proto_dir() -> PathBuf {
 
 #[test]
 fn proto_field_numbers_are_those_of_the_thesis_appendix() {
-    let Some(shared) = panofleet_tests::shared_dir() else {
-        return;
-    };
-    let table = std::fs::read_to_string(shared.join("formats-theta-imu.md")).unwrap();
+    // The schema of shared/formats-theta-imu.md, shipped in tests/data.
+    let table =
+        std::fs::read_to_string(panofleet_tests::shipped_set("formats-theta-imu.md")).unwrap();
     // Rows: | message | field | type | number | (message blank on continuation rows).
     let mut expected: Vec<(String, String, u32)> = Vec::new();
     let mut message = String::new();

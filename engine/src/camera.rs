@@ -291,9 +291,9 @@ impl CameraPlacement {
 /// [`CameraSpec`](crate::scene::CameraSpec).
 #[derive(Clone, Debug)]
 pub struct CameraSetup {
-    /// Stable index.
+    /// Index in the scene's `cameras` list.
     pub id: CameraId,
-    /// Name.
+    /// Folder name in outputs.
     pub name: CameraName,
     /// The carrying agent's index, or `None` for a stand.
     pub agent: Option<u32>,
@@ -305,9 +305,9 @@ pub struct CameraSetup {
     pub erp: Option<Camera360>,
     /// Pinhole settings.
     pub perspective: Option<PerspectiveCamera>,
-    /// Schedule.
+    /// When it captures.
     pub schedule: CaptureSchedule,
-    /// Operator body.
+    /// The person standing beside it, if any.
     pub operator: Option<CameraOperator>,
 }
 

@@ -119,11 +119,11 @@ pub enum Material {
 #[derive(Component, Clone, Debug, PartialEq)]
 #[component(immutable, on_insert = obstacles_changed, on_remove = obstacles_changed)]
 pub struct Obstacle {
-    /// Footprint.
+    /// Where it stands: a grid cell, or a box or cylinder in metres.
     pub shape: ObstacleShape,
     /// Height above the floor, metres.
     pub height: f32,
-    /// Surface material.
+    /// How its surfaces look and which label they get.
     pub material: Material,
 }
 

@@ -102,7 +102,7 @@ impl Default for RewardTable {
 pub struct EpisodeConfig {
     /// The episode ends after this many ticks if not solved.
     pub max_steps: u32,
-    /// Rewards.
+    /// The reward of each kind of step (thesis Table 2.1 unless the scene sets its own).
     pub rewards: RewardTable,
 }
 

@@ -488,23 +488,23 @@ impl SimBuilder {
 /// Everything an agent entity starts with.
 #[derive(Bundle)]
 pub struct AgentBundle {
-    /// Stable index.
+    /// Index in scene order (per-agent arrays are indexed by it).
     pub id: AgentId,
-    /// Start cell.
+    /// The start cell.
     pub pos: GridPos,
-    /// Goal cell.
+    /// The cell to reach.
     pub goal: Goal,
-    /// No action yet.
+    /// `None`: the agent has not acted yet.
     pub last_action: LastAction,
-    /// Zeroed statistics.
+    /// All zero, except `arrived_at` = 0 for an agent that starts on its goal.
     pub stats: EpisodeStats,
-    /// Body.
+    /// The scene's robot disc.
     pub body: RobotBody,
-    /// Continuous pose at the start cell's centre.
+    /// At the start cell's centre, heading +x.
     pub pose: Pose,
-    /// At rest.
+    /// Zero: the robot is at rest.
     pub velocity: Velocity,
-    /// No motion yet.
+    /// A segment that stays at the start pose (no motion yet).
     pub motion: MotionSegment,
 }
 

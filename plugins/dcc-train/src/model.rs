@@ -348,7 +348,6 @@ mod tests {
     /// A random team of `m` members in a window of side `fov` with some request pairs.
     fn random_step(fov: Fov, m: usize, seed: u64) -> TeamStep {
         let mut rng = stream(seed, "test.team", 0);
-        let l = fov.side() as usize;
         let r = fov.radius();
         let mut offsets = vec![(0i8, 0i8)];
         while offsets.len() < m {
@@ -372,7 +371,7 @@ mod tests {
             }
         }
         TeamStep {
-            observations: (0..m * 6 * l * l)
+            observations: (0..m * fov.observation_len())
                 .map(|_| rng.random::<bool>() as u8)
                 .collect(),
             hidden: (0..m * HIDDEN)

@@ -70,7 +70,7 @@ fn main() {
 fn encoder(o: &Options) {
     println!("## encoder throughput (fov 9, random binary observations)");
     let net = DccNetwork::new(&DccWeights::random(Fov::DEFAULT, 0)).unwrap();
-    let obs_len = 6 * 81;
+    let obs_len = Fov::DEFAULT.observation_len();
     for threads in [1, o.threads] {
         let par = Parallelism::with_threads(threads);
         for samples in [64usize, 256, 1024] {

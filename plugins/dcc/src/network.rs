@@ -345,7 +345,7 @@ mod tests {
 
         /// Agent `i` alone, its observation as given (its neighbours' cells left in).
         fn alone(&self, i: usize, clear: Option<Cell>) -> Tick {
-            let len = 6 * 9;
+            let len = Fov::new(3).unwrap().observation_len();
             let mut observations = self.observations[i * len..(i + 1) * len].to_vec();
             if let Some(q) = clear {
                 let p = self.positions[i];

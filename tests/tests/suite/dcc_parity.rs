@@ -22,7 +22,7 @@ struct Trace {
 }
 
 fn traces(dir: &Path) -> Vec<Trace> {
-    let files = files_with_extension(&dir, "json");
+    let files = files_with_extension(dir, "json");
     assert!(!files.is_empty(), "no traces in {}", dir.display());
     files
         .into_iter()

@@ -1,9 +1,10 @@
 //! panofleet-systems: the built-in systems, one module per concern — observation,
 //! communication bookkeeping, movement (grid rules, continuous motion, physics), rendering,
-//! and metrics.
+//! mapping (TSDF fusion, marching cubes, reconstruction metrics), and metrics.
 
 pub mod communication;
 pub mod inference;
+pub mod mapping;
 pub mod metrics;
 pub mod movement;
 pub mod observation;

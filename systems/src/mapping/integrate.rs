@@ -1,0 +1,722 @@
+//! Projective TSDF integration (Curless & Levoy 1996; KinectFusion, Newcombe et al. 2011;
+//! voxel hashing, Nießner et al. 2013), as Open3D's VoxelBlockGrid and voxblox's "simple"
+//! integrator do it, for pinhole frames (z-depth) and straight from equirectangular frames
+//! (range along the ray, each voxel projected to longitude / latitude as LiDAR range-image
+//! fusion does; no cube conversion).
+//!
+//! Per frame: (1) allocation — every valid depth pixel's ray segment from depth − truncation
+//! to depth + truncation is walked through the block grid (Amanatides–Woo), the touched
+//! keys are merged, sorted and deduplicated, and missing blocks are allocated in key order;
+//! (2) with free-space carving, every allocated block that some ray may pass in front of its
+//! surface is added (a conservative footprint test against a tile-wise maximum of the depth
+//! image); (3) update — in parallel over blocks, each block's 512 voxels by exactly one task:
+//! a voxel is projected to its nearest pixel, the signed distance is the pixel's depth minus
+//! the voxel's (z-depth for a pinhole, as Open3D; range for an ERP), voxels more than one
+//! truncation behind the surface are left alone, the rest get tsdf = min(sdf, trunc)/trunc
+//! folded into a weighted running mean. The result is bit-identical for any thread count.
+
+use glam::Vec3;
+use panofleet_engine::resources::Parallelism;
+use serde::{Deserialize, Serialize};
+
+use super::frame::{DepthFrame, FrameError, Projection, WorldToCamera};
+use super::volume::{BLOCK_SIDE, BlockKey, TsdfVolume, VoxelBlock, voxel_index};
+
+/// How much one observation counts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Weighting {
+    /// Every observation weighs 1 (KinectFusion, Open3D's VoxelBlockGrid).
+    #[default]
+    Constant,
+    /// 1/d² for measured depth d, falling linearly to 0 from one voxel to one truncation
+    /// behind the surface (voxblox's weighting with its drop-off).
+    InverseSquareDepth,
+}
+
+/// Integration settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IntegrationOptions {
+    /// Depths below this are ignored, metres (default 0).
+    pub min_depth: f32,
+    /// Depths above this are ignored, metres (default 10).
+    pub max_depth: f32,
+    /// Observation weight.
+    pub weighting: Weighting,
+    /// Also update allocated blocks between the camera and the measured surfaces, so that
+    /// something seen once (a passing robot, the camera operator) is pushed towards free space
+    /// by later frames that see past it (default off).
+    pub carve_free_space: bool,
+}
+
+impl Default for IntegrationOptions {
+    fn default() -> Self {
+        Self {
+            min_depth: 0.0,
+            max_depth: 10.0,
+            weighting: Weighting::Constant,
+            carve_free_space: false,
+        }
+    }
+}
+
+/// What one integration did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct IntegrationStats {
+    /// Pixels with a usable depth.
+    pub valid_pixels: usize,
+    /// Blocks allocated by this frame.
+    pub new_blocks: usize,
+    /// Blocks in the truncation band of this frame.
+    pub band_blocks: usize,
+    /// Further allocated blocks updated by free-space carving.
+    pub carved_blocks: usize,
+    /// Voxels whose value changed.
+    pub updated_voxels: usize,
+}
+
+/// Rows of the depth image per allocation task.
+const ROWS_PER_TASK: usize = 16;
+/// Blocks per update task.
+const BLOCKS_PER_TASK: usize = 4;
+/// Side of the tiles of the carving footprint test, pixels.
+const TILE: usize = 16;
+
+/// Per-pixel rays of a frame in the camera frame, as separable tables.
+struct RayTables {
+    /// Pinhole: (x − cx)/fx per column; ERP: (sin λ, cos λ) per column.
+    cols: Vec<(f32, f32)>,
+    /// Pinhole: (y − cy)/fy per row; ERP: (sin φ, cos φ) per row.
+    rows: Vec<(f32, f32)>,
+    erp: bool,
+}
+
+impl RayTables {
+    fn new(p: &Projection) -> Self {
+        match p {
+            Projection::Pinhole(k) => Self {
+                cols: (0..k.width)
+                    .map(|c| (((c as f64 - k.cx) / k.fx) as f32, 0.0))
+                    .collect(),
+                rows: (0..k.height)
+                    .map(|r| (((r as f64 - k.cy) / k.fy) as f32, 0.0))
+                    .collect(),
+                erp: false,
+            },
+            Projection::Equirectangular { width, height } => Self {
+                cols: (0..*width)
+                    .map(|c| {
+                        let lon = ((c as f64 + 0.5) / *width as f64 - 0.5) * std::f64::consts::TAU;
+                        let (s, co) = lon.sin_cos();
+                        (s as f32, co as f32)
+                    })
+                    .collect(),
+                rows: (0..*height)
+                    .map(|r| {
+                        let lat = (0.5 - (r as f64 + 0.5) / *height as f64) * std::f64::consts::PI;
+                        let (s, co) = lat.sin_cos();
+                        (s as f32, co as f32)
+                    })
+                    .collect(),
+                erp: true,
+            },
+        }
+    }
+
+    /// Camera-frame ray of pixel (c, r), scaled so that ray · depth is the point.
+    #[inline]
+    fn ray(&self, c: usize, r: usize) -> Vec3 {
+        let (a, b) = self.cols[c];
+        let (s, co) = self.rows[r];
+        if self.erp {
+            Vec3::new(co * a, -s, co * b)
+        } else {
+            Vec3::new(a, s, 1.0)
+        }
+    }
+}
+
+/// Calls `emit` for every block (block units) that the segment `a → b` (block units) passes
+/// through, in order.
+#[inline]
+fn walk_blocks(a: Vec3, b: Vec3, mut emit: impl FnMut(i32, i32, i32)) {
+    let mut cell = a.floor().as_ivec3();
+    let end = b.floor().as_ivec3();
+    emit(cell.x, cell.y, cell.z);
+    if cell == end {
+        return;
+    }
+    let d = b - a;
+    let step = d.signum().as_ivec3();
+    let next_boundary = |o: f32, c: i32, s: i32| {
+        if s > 0 {
+            (c + 1) as f32 - o
+        } else {
+            o - c as f32
+        }
+    };
+    let t_for = |dist: f32, dd: f32| {
+        if dd != 0.0 {
+            dist / dd.abs()
+        } else {
+            f32::INFINITY
+        }
+    };
+    let mut t_max = Vec3::new(
+        t_for(next_boundary(a.x, cell.x, step.x), d.x),
+        t_for(next_boundary(a.y, cell.y, step.y), d.y),
+        t_for(next_boundary(a.z, cell.z, step.z), d.z),
+    );
+    let t_delta = Vec3::new(t_for(1.0, d.x), t_for(1.0, d.y), t_for(1.0, d.z));
+    // A segment crosses at most |Δ| + 1 boundaries per axis; bound the walk anyway.
+    let limit = (end - cell).abs().element_sum() + 3;
+    for _ in 0..limit {
+        let axis = if t_max.x <= t_max.y && t_max.x <= t_max.z {
+            0
+        } else if t_max.y <= t_max.z {
+            1
+        } else {
+            2
+        };
+        if t_max[axis] > 1.0 {
+            break;
+        }
+        cell[axis] += step[axis];
+        t_max[axis] += t_delta[axis];
+        emit(cell.x, cell.y, cell.z);
+        if cell == end {
+            break;
+        }
+    }
+}
+
+/// The sorted, deduplicated packed keys of the blocks in the truncation band of `frame`,
+/// and the number of valid pixels.
+fn band_keys(
+    frame: &DepthFrame,
+    tf: &WorldToCamera,
+    rays: &RayTables,
+    options: &IntegrationOptions,
+    trunc: f32,
+    block_size: f32,
+    par: &Parallelism,
+) -> (Vec<u64>, usize) {
+    let w = frame.projection.width() as usize;
+    let h = frame.projection.height() as usize;
+    let tasks = h.div_ceil(ROWS_PER_TASK);
+    let mut out: Vec<(Vec<u64>, usize)> = vec![(Vec::new(), 0); tasks];
+    let inv_block = 1.0 / block_size;
+    let origin = tf.centre * inv_block;
+    par.for_each_chunk_mut(&mut out, 1, |t, slot| {
+        let (keys, valid) = &mut slot[0];
+        let mut last = u64::MAX;
+        for r in t * ROWS_PER_TASK..((t + 1) * ROWS_PER_TASK).min(h) {
+            for c in 0..w {
+                let Some(d) = frame.depth_at(r * w + c) else {
+                    continue;
+                };
+                if d < options.min_depth || d > options.max_depth {
+                    continue;
+                }
+                *valid += 1;
+                let dir = tf.camera_to_world * rays.ray(c, r) * inv_block;
+                let a = origin + dir * (d - trunc).max(0.0);
+                let b = origin + dir * (d + trunc);
+                walk_blocks(a, b, |x, y, z| {
+                    let key = BlockKey::new(x, y, z);
+                    if key.in_range() {
+                        let k = key.pack();
+                        if k != last {
+                            keys.push(k);
+                            last = k;
+                        }
+                    }
+                });
+            }
+        }
+        keys.sort_unstable();
+        keys.dedup();
+    });
+    let valid = out.iter().map(|o| o.1).sum();
+    let mut keys: Vec<u64> = out.into_iter().flat_map(|o| o.0).collect();
+    keys.sort_unstable();
+    keys.dedup();
+    (keys, valid)
+}
+
+/// Tile-wise maximum of the usable depths (0 where a tile has none).
+struct DepthTiles {
+    cols: usize,
+    rows: usize,
+    max: Vec<f32>,
+}
+
+impl DepthTiles {
+    fn new(frame: &DepthFrame, options: &IntegrationOptions) -> Self {
+        let w = frame.projection.width() as usize;
+        let h = frame.projection.height() as usize;
+        let (cols, rows) = (w.div_ceil(TILE), h.div_ceil(TILE));
+        let mut max = vec![0.0f32; cols * rows];
+        for r in 0..h {
+            for c in 0..w {
+                if let Some(d) = frame.depth_at(r * w + c)
+                    && d >= options.min_depth
+                    && d <= options.max_depth
+                {
+                    let t = &mut max[(r / TILE) * cols + c / TILE];
+                    *t = t.max(d);
+                }
+            }
+        }
+        Self { cols, rows, max }
+    }
+
+    /// Largest depth in the tiles covering pixel columns `c0..=c1`, rows `r0..=r1`.
+    fn max_in(&self, c0: usize, c1: usize, r0: usize, r1: usize) -> f32 {
+        let mut m = 0.0f32;
+        for tr in r0 / TILE..=(r1 / TILE).min(self.rows - 1) {
+            for tc in c0 / TILE..=(c1 / TILE).min(self.cols - 1) {
+                m = m.max(self.max[tr * self.cols + tc]);
+            }
+        }
+        m
+    }
+}
+
+/// Whether some voxel of the block at `key` may lie within the truncation band or in front
+/// of a measured surface of the frame (a conservative test: `true` when unsure).
+fn block_may_be_seen(
+    key: BlockKey,
+    frame: &DepthFrame,
+    tf: &WorldToCamera,
+    tiles: &DepthTiles,
+    voxel_size: f32,
+    trunc: f32,
+) -> bool {
+    let w = frame.projection.width() as usize;
+    let h = frame.projection.height() as usize;
+    let lo = key.origin_voxel().as_vec3() * voxel_size;
+    let side = (BLOCK_SIDE - 1) as f32 * voxel_size;
+    match frame.projection {
+        Projection::Pinhole(_) => {
+            let (mut c0, mut c1, mut r0, mut r1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
+            let mut min_z = f32::MAX;
+            for k in 0..8 {
+                let corner = lo
+                    + Vec3::new(
+                        (k & 1) as f32 * side,
+                        ((k >> 1) & 1) as f32 * side,
+                        ((k >> 2) & 1) as f32 * side,
+                    );
+                let p = tf.apply(corner);
+                min_z = min_z.min(p.z);
+                match frame.projection.project(p) {
+                    Some((c, r, _)) => {
+                        c0 = c0.min(c);
+                        c1 = c1.max(c);
+                        r0 = r0.min(r);
+                        r1 = r1.max(r);
+                    }
+                    None => {
+                        c0 = f32::MIN;
+                        c1 = f32::MAX;
+                        r0 = f32::MIN;
+                        r1 = f32::MAX;
+                    }
+                }
+            }
+            if c1 < -0.5 || r1 < -0.5 || c0 >= w as f32 - 0.5 || r0 >= h as f32 - 0.5 {
+                return false;
+            }
+            let clamp = |v: f32, n: usize| (v + 0.5).clamp(0.0, (n - 1) as f32) as usize;
+            let m = tiles.max_in(clamp(c0, w), clamp(c1, w), clamp(r0, h), clamp(r1, h));
+            m > 0.0 && min_z <= m + trunc
+        }
+        Projection::Equirectangular { .. } => {
+            let centre = tf.apply(lo + Vec3::splat(side * 0.5));
+            let radius = side * 0.5 * 3f32.sqrt();
+            let dist = centre.length();
+            if dist <= radius * 1.01 {
+                return true;
+            }
+            let alpha = (radius / dist).asin();
+            let horizontal = (centre.x * centre.x + centre.z * centre.z).sqrt();
+            let lat = (-centre.y).atan2(horizontal);
+            let lon = centre.x.atan2(centre.z);
+            let (fw, fh) = (w as f32, h as f32);
+            let row_of = |l: f32| (-l * std::f32::consts::FRAC_1_PI + 0.5) * fh - 0.5;
+            let r0 = (row_of(lat + alpha) - 1.0).clamp(0.0, fh - 1.0) as usize;
+            let r1 = (row_of(lat - alpha) + 1.0).clamp(0.0, fh - 1.0) as usize;
+            let m = if lat.abs() + alpha >= std::f32::consts::FRAC_PI_2 * 0.999 {
+                tiles.max_in(0, w - 1, r0, r1)
+            } else {
+                let dlon = (alpha.sin() / lat.cos()).min(1.0).asin();
+                let col_of = |l: f32| (l * std::f32::consts::FRAC_1_PI * 0.5 + 0.5) * fw - 0.5;
+                let a = col_of(lon - dlon) - 1.0;
+                let b = col_of(lon + dlon) + 1.0;
+                let mut m = 0.0f32;
+                // Split at the ±180° seam.
+                for (x0, x1) in [(a, b), (a + fw, b + fw), (a - fw, b - fw)] {
+                    let (x0, x1) = (x0.max(0.0), x1.min(fw - 1.0));
+                    if x0 <= x1 {
+                        m = m.max(tiles.max_in(x0 as usize, x1 as usize, r0, r1));
+                    }
+                }
+                m
+            };
+            m > 0.0 && dist - radius <= m + trunc
+        }
+    }
+}
+
+/// Constants of one frame's voxel update.
+struct UpdateContext<'a> {
+    frame: &'a DepthFrame<'a>,
+    tf: WorldToCamera,
+    options: IntegrationOptions,
+    voxel_size: f32,
+    trunc: f32,
+    max_weight: f32,
+}
+
+impl UpdateContext<'_> {
+    /// Updates one block; returns how many voxels changed.
+    fn update_block(&self, key: BlockKey, block: &mut VoxelBlock) -> usize {
+        let s = self.voxel_size;
+        let o = key.origin_voxel().as_vec3() * s;
+        let p0 = self.tf.apply(o);
+        let ax = self.tf.rotation.x_axis * s;
+        let ay = self.tf.rotation.y_axis * s;
+        let az = self.tf.rotation.z_axis * s;
+        let frame = self.frame;
+        let w = frame.projection.width() as usize;
+        let h = frame.projection.height() as usize;
+        let (fw, fh) = (w as f32, h as f32);
+        let inv_trunc = 1.0 / self.trunc;
+        let mut changed = 0;
+        for z in 0..BLOCK_SIDE {
+            for y in 0..BLOCK_SIDE {
+                let row_base = p0 + ay * y as f32 + az * z as f32;
+                for x in 0..BLOCK_SIDE {
+                    let p = row_base + ax * x as f32;
+                    let (pixel, voxel_depth) = match frame.projection {
+                        Projection::Pinhole(k) => {
+                            if !(p.z > 0.0) {
+                                continue;
+                            }
+                            let inv = 1.0 / p.z;
+                            let u = k.fx as f32 * p.x * inv + k.cx as f32 + 0.5;
+                            let v = k.fy as f32 * p.y * inv + k.cy as f32 + 0.5;
+                            if !(u >= 0.0 && u < fw && v >= 0.0 && v < fh) {
+                                continue;
+                            }
+                            (v as usize * w + u as usize, p.z)
+                        }
+                        Projection::Equirectangular { .. } => {
+                            let horizontal2 = p.x * p.x + p.z * p.z;
+                            let range = (horizontal2 + p.y * p.y).sqrt();
+                            if !(range > 0.0) {
+                                continue;
+                            }
+                            let lon = p.x.atan2(p.z);
+                            let lat = (-p.y).atan2(horizontal2.sqrt());
+                            let col = (lon * std::f32::consts::FRAC_1_PI * 0.5 + 0.5) * fw;
+                            let row = (-lat * std::f32::consts::FRAC_1_PI + 0.5) * fh;
+                            // col, row are pixel coordinates + 0.5: floor gives the nearest.
+                            let c = col as usize;
+                            let c = if c >= w { c - w } else { c };
+                            let r = (row as usize).min(h - 1);
+                            (r * w + c, range)
+                        }
+                    };
+                    let Some(d) = frame.depth_at(pixel) else {
+                        continue;
+                    };
+                    if d < self.options.min_depth || d > self.options.max_depth {
+                        continue;
+                    }
+                    let sdf = d - voxel_depth;
+                    if sdf < -self.trunc {
+                        continue;
+                    }
+                    let weight = match self.options.weighting {
+                        Weighting::Constant => 1.0,
+                        Weighting::InverseSquareDepth => {
+                            let base = 1.0 / (d * d);
+                            if sdf < -s {
+                                base * (self.trunc + sdf) / (self.trunc - s)
+                            } else {
+                                base
+                            }
+                        }
+                    };
+                    if !(weight > 0.0) {
+                        continue;
+                    }
+                    let j = voxel_index(x, y, z);
+                    let tsdf = sdf.min(self.trunc) * inv_trunc;
+                    let w0 = block.weight[j];
+                    let w1 = w0 + weight;
+                    let inv = 1.0 / w1;
+                    block.tsdf[j] = (block.tsdf[j] * w0 + tsdf * weight) * inv;
+                    if let Some(rgb) = frame.colour {
+                        let c = &mut block.colour[j];
+                        for k in 0..3 {
+                            let mixed =
+                                (c[k] as f32 * w0 + rgb[pixel * 3 + k] as f32 * weight) * inv;
+                            c[k] = (mixed + 0.5) as u8;
+                        }
+                    }
+                    block.weight[j] = w1.min(self.max_weight);
+                    changed += 1;
+                }
+            }
+        }
+        changed
+    }
+}
+
+/// Integrates one frame into `volume` (see the module documentation for the steps).
+pub fn integrate(
+    volume: &mut TsdfVolume,
+    frame: &DepthFrame,
+    options: &IntegrationOptions,
+    parallelism: &Parallelism,
+) -> Result<IntegrationStats, FrameError> {
+    frame.validate()?;
+    let config = *volume.config();
+    let trunc = config.truncation();
+    let tf = WorldToCamera::of_pose(&frame.pose);
+    let rays = RayTables::new(&frame.projection);
+    let (keys, valid_pixels) = band_keys(
+        frame,
+        &tf,
+        &rays,
+        options,
+        trunc,
+        config.block_size(),
+        parallelism,
+    );
+    let new_blocks = volume.allocate_sorted(&keys);
+    let mut selected = vec![false; volume.block_count()];
+    for &k in &keys {
+        if let Some(i) = volume.find(BlockKey::unpack(k)) {
+            selected[i] = true;
+        }
+    }
+    let mut carved_blocks = 0;
+    if options.carve_free_space {
+        let tiles = DepthTiles::new(frame, options);
+        for (i, key) in volume.keys().iter().enumerate() {
+            if !selected[i] && block_may_be_seen(*key, frame, &tf, &tiles, config.voxel_size, trunc)
+            {
+                selected[i] = true;
+                carved_blocks += 1;
+            }
+        }
+    }
+    let stamp = volume.begin_change();
+    let ctx = UpdateContext {
+        frame,
+        tf,
+        options: *options,
+        voxel_size: config.voxel_size,
+        trunc,
+        max_weight: config.max_weight.unwrap_or(f32::INFINITY),
+    };
+    let (block_keys, blocks, stamps) = volume.parts_mut();
+    let mut work: Vec<(BlockKey, &mut VoxelBlock, &mut u64, usize)> = blocks
+        .iter_mut()
+        .zip(stamps.iter_mut())
+        .enumerate()
+        .filter(|(i, _)| selected[*i])
+        .map(|(i, (b, s))| (block_keys[i], b, s, 0))
+        .collect();
+    parallelism.for_each_chunk_mut(&mut work, BLOCKS_PER_TASK, |_, chunk| {
+        for (key, block, block_stamp, changed) in chunk.iter_mut() {
+            *changed = ctx.update_block(*key, block);
+            if *changed > 0 {
+                **block_stamp = stamp;
+            }
+        }
+    });
+    let updated_voxels = work.iter().map(|w| w.3).sum();
+    Ok(IntegrationStats {
+        valid_pixels,
+        new_blocks,
+        band_blocks: keys.len(),
+        carved_blocks,
+        updated_voxels,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mapping::volume::TsdfConfig;
+    use crate::render::{CameraPose, PinholeIntrinsics};
+    use glam::{DVec3, IVec3};
+    use panofleet_engine::camera::CameraPlacement;
+
+    fn wall_frame(depth: f32) -> (Projection, CameraPose, Vec<f32>) {
+        let k = PinholeIntrinsics::from_fov(32, 24, 1.0, 0.78);
+        // Looking along +x from the origin at height 1: the wall x = depth.
+        let pose = CameraPose::level(&CameraPlacement {
+            position: DVec3::new(0.0, 0.0, 1.0),
+            yaw: 0.0,
+        });
+        (Projection::Pinhole(k), pose, vec![depth; 32 * 24])
+    }
+
+    #[test]
+    fn block_walk_visits_each_crossed_block_once_in_order() {
+        let mut seen = Vec::new();
+        walk_blocks(
+            Vec3::new(0.5, 0.5, 0.5),
+            Vec3::new(2.5, 1.5, 0.5),
+            |x, y, z| seen.push(IVec3::new(x, y, z)),
+        );
+        assert_eq!(seen.first(), Some(&IVec3::new(0, 0, 0)));
+        assert_eq!(seen.last(), Some(&IVec3::new(2, 1, 0)));
+        assert_eq!(seen.len(), 4);
+        for w in seen.windows(2) {
+            assert_eq!((w[1] - w[0]).abs().element_sum(), 1);
+        }
+    }
+
+    #[test]
+    fn a_wall_gives_the_signed_distance_in_the_band() {
+        let mut v = TsdfVolume::new(TsdfConfig::with_voxel_size(0.05)).unwrap();
+        let (projection, pose, depth) = wall_frame(2.02);
+        let frame = DepthFrame {
+            projection,
+            pose,
+            depth: &depth,
+            colour: None,
+            mask: None,
+        };
+        let stats = integrate(
+            &mut v,
+            &frame,
+            &IntegrationOptions::default(),
+            &Parallelism::serial(),
+        )
+        .unwrap();
+        assert_eq!(stats.valid_pixels, 32 * 24);
+        assert!(stats.new_blocks > 0 && stats.updated_voxels > 0);
+        // On the optical axis (y = 0, z = 1 m = voxel 20): voxel x = 40 (2.0 m) is 2 cm in
+        // front of the wall, x = 41 (2.05 m) 3 cm behind.
+        let t = v.truncation();
+        let a = v.voxel(IVec3::new(40, 0, 20)).unwrap();
+        assert!((a.tsdf - 0.02 / t).abs() < 1e-4 && a.weight == 1.0, "{a:?}");
+        let b = v.voxel(IVec3::new(41, 0, 20)).unwrap();
+        assert!((b.tsdf + 0.03 / t).abs() < 1e-4, "{b:?}");
+        // Far in front: +1; far behind: untouched.
+        assert_eq!(v.voxel(IVec3::new(37, 0, 20)).unwrap().tsdf, 1.0);
+        let behind = v.voxel(IVec3::new(44, 0, 20));
+        assert!(behind.is_none_or(|x| x.weight == 0.0));
+        // No block far from the wall.
+        assert!(
+            v.keys().iter().all(|k| k.x >= 4 && k.x <= 5),
+            "{:?}",
+            v.keys()
+        );
+        // A second frame averages.
+        integrate(
+            &mut v,
+            &frame,
+            &IntegrationOptions::default(),
+            &Parallelism::serial(),
+        )
+        .unwrap();
+        assert_eq!(v.voxel(IVec3::new(40, 0, 20)).unwrap().weight, 2.0);
+    }
+
+    #[test]
+    fn masked_and_out_of_range_pixels_are_ignored() {
+        let mut v = TsdfVolume::new(TsdfConfig::with_voxel_size(0.05)).unwrap();
+        let (projection, pose, depth) = wall_frame(2.0);
+        let mask = vec![false; depth.len()];
+        let frame = DepthFrame {
+            projection,
+            pose,
+            depth: &depth,
+            colour: None,
+            mask: Some(&mask),
+        };
+        let s = integrate(
+            &mut v,
+            &frame,
+            &IntegrationOptions::default(),
+            &Parallelism::serial(),
+        )
+        .unwrap();
+        assert_eq!((s.valid_pixels, v.block_count()), (0, 0));
+        let frame = DepthFrame {
+            mask: None,
+            ..frame
+        };
+        let opts = IntegrationOptions {
+            max_depth: 1.5,
+            ..Default::default()
+        };
+        integrate(&mut v, &frame, &opts, &Parallelism::serial()).unwrap();
+        assert_eq!(v.block_count(), 0);
+        let bad = DepthFrame {
+            depth: &depth[1..],
+            ..frame
+        };
+        assert!(matches!(
+            integrate(&mut v, &bad, &opts, &Parallelism::serial()),
+            Err(FrameError::Size { what: "depth", .. })
+        ));
+    }
+
+    #[test]
+    fn carving_clears_an_object_seen_once() {
+        let mut v = TsdfVolume::new(TsdfConfig::with_voxel_size(0.05)).unwrap();
+        let opts = IntegrationOptions {
+            carve_free_space: true,
+            ..Default::default()
+        };
+        // Frame 1 sees an object at 1.5 m; frames 2–4 see the wall at 3 m through that space.
+        let (projection, pose, near) = wall_frame(1.5);
+        let far = vec![3.0; near.len()];
+        let object = IVec3::new(30, 0, 20);
+        for (i, depth) in [&near, &far, &far, &far].into_iter().enumerate() {
+            let frame = DepthFrame {
+                projection,
+                pose,
+                depth,
+                colour: None,
+                mask: None,
+            };
+            let s = integrate(&mut v, &frame, &opts, &Parallelism::serial()).unwrap();
+            if i > 0 {
+                assert!(s.carved_blocks > 0);
+            }
+        }
+        let vox = v.voxel(object).unwrap();
+        assert!(vox.tsdf > 0.0 && vox.weight == 4.0, "{vox:?}");
+        // Without carving the object's voxel keeps its one observation (a ghost surface).
+        let mut g = TsdfVolume::new(TsdfConfig::with_voxel_size(0.05)).unwrap();
+        for depth in [&near, &far, &far, &far] {
+            let frame = DepthFrame {
+                projection,
+                pose,
+                depth,
+                colour: None,
+                mask: None,
+            };
+            integrate(
+                &mut g,
+                &frame,
+                &IntegrationOptions::default(),
+                &Parallelism::serial(),
+            )
+            .unwrap();
+        }
+        let ghost = g.voxel(object).unwrap();
+        assert_eq!((ghost.tsdf, ghost.weight), (0.0, 1.0));
+    }
+}

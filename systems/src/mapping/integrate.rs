@@ -136,12 +136,23 @@ impl RayTables {
     }
 }
 
+/// ⌊v⌋ per component, inline (`f32::floor` is a libm call without SSE 4.1); values beyond
+/// the i32 range saturate, and such keys are rejected later as out of range.
+#[inline]
+fn floor_i32(v: Vec3) -> glam::IVec3 {
+    let f = |x: f32| {
+        let i = x as i32;
+        if (i as f32) > x { i - 1 } else { i }
+    };
+    glam::IVec3::new(f(v.x), f(v.y), f(v.z))
+}
+
 /// Calls `emit` for every block (block units) that the segment `a → b` (block units) passes
 /// through, in order.
 #[inline]
 fn walk_blocks(a: Vec3, b: Vec3, mut emit: impl FnMut(i32, i32, i32)) {
-    let mut cell = a.floor().as_ivec3();
-    let end = b.floor().as_ivec3();
+    let mut cell = floor_i32(a);
+    let end = floor_i32(b);
     emit(cell.x, cell.y, cell.z);
     if cell == end {
         return;
@@ -209,7 +220,10 @@ fn band_keys(
     let origin = tf.centre * inv_block;
     par.for_each_chunk_mut(&mut out, 1, |t, slot| {
         let (keys, valid) = &mut slot[0];
-        let mut last = u64::MAX;
+        // The last few keys pushed: neighbouring pixels touch the same blocks, so most
+        // repeats are caught here instead of being sorted away.
+        let mut recent = [u64::MAX; 16];
+        let mut slot = 0usize;
         for r in t * ROWS_PER_TASK..((t + 1) * ROWS_PER_TASK).min(h) {
             for c in 0..w {
                 let Some(d) = frame.depth_at(r * w + c) else {
@@ -226,9 +240,10 @@ fn band_keys(
                     let key = BlockKey::new(x, y, z);
                     if key.in_range() {
                         let k = key.pack();
-                        if k != last {
+                        if !recent.contains(&k) {
                             keys.push(k);
-                            last = k;
+                            recent[slot] = k;
+                            slot = (slot + 1) % recent.len();
                         }
                     }
                 });

@@ -15,7 +15,8 @@
 //! the F-score against the ground truth culled to the sequence's views, and writes
 //! `ours_<sequence>_<voxel>.ply` and `ours.json`. `--compare` then reads Open3D's meshes
 //! (`open3d_<sequence>_<voxel>.ply`, from the script) and prints the F-score between the two
-//! at 1 cm and each against the ground truth at 5 cm.
+//! at 1 cm and each against the ground truth at 5 cm. `--only phone` fuses one sequence;
+//! `--no-eval` skips the evaluation (its F-score column then compares the mesh with itself).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -212,7 +213,12 @@ fn slug(seq: &str) -> String {
     seq.replace('/', "_")
 }
 
-fn fuse_all(out: &Path, par: &Parallelism) -> serde_json::Value {
+fn fuse_all(
+    out: &Path,
+    par: &Parallelism,
+    only: Option<&str>,
+    with_eval: bool,
+) -> serde_json::Value {
     let gt = ColouredMesh::read_ply(&out.join("ground_truth/mesh.ply")).unwrap();
     let eval = EvalOptions::default();
     let mut rows = Vec::new();
@@ -220,12 +226,17 @@ fn fuse_all(out: &Path, par: &Parallelism) -> serde_json::Value {
         "| sequence | frames | voxel | integrate median / mean (ms per frame) | mesh (ms) | blocks | memory (MB) | B per m² | F@5cm vs GT (culled) | acc / comp (cm) |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for seq_name in SEQUENCES {
+    for seq_name in SEQUENCES
+        .into_iter()
+        .filter(|s| only.is_none_or(|o| o == *s))
+    {
         let seq = Sequence::open(&out.join(seq_name), ReadOptions::default()).unwrap();
         let frames: Vec<Frame> = (0..seq.len()).map(|i| seq.read_frame(i).unwrap()).collect();
         let mut culler = VisibilityCuller::for_mesh(&gt, &eval);
-        for f in &frames {
-            culler.observe(&f.view(None), par);
+        if with_eval {
+            for f in &frames {
+                culler.observe(&f.view(None), par);
+            }
         }
         for voxel in VOXELS {
             let mut v = TsdfVolume::new(TsdfConfig::with_voxel_size(voxel)).unwrap();
@@ -241,7 +252,11 @@ fn fuse_all(out: &Path, par: &Parallelism) -> serde_json::Value {
             mesh.write_ply(&out.join(format!("ours_{}_{voxel}.ply", slug(seq_name))))
                 .unwrap();
             let mem = v.memory();
-            let r = evaluate_meshes(&mesh, &gt, Some(&culler), &eval, par).unwrap();
+            let r = if with_eval {
+                evaluate_meshes(&mesh, &gt, Some(&culler), &eval, par).unwrap()
+            } else {
+                evaluate_meshes(&mesh, &mesh, None, &eval, par).unwrap()
+            };
             let (med, mean) = ms(&times);
             println!(
                 "| {seq_name} | {} | {:.0} cm | {med:.2} / {mean:.2} | {mesh_ms:.0} | {} | {:.1} | {:.0} k | {:.4} | {:.2} / {:.2} |",
@@ -338,7 +353,13 @@ fn main() {
             t.elapsed().as_secs_f64()
         );
     }
-    let report = fuse_all(&out, &par);
+    let only = arg("--only");
+    let report = fuse_all(
+        &out,
+        &par,
+        only.as_deref(),
+        !args.iter().any(|a| a == "--no-eval"),
+    );
     std::fs::write(
         out.join("ours.json"),
         serde_json::to_string_pretty(&report).unwrap(),

@@ -15,7 +15,7 @@
 //! truncation behind the surface are left alone, the rest get tsdf = min(sdf, trunc)/trunc
 //! folded into a weighted running mean. The result is bit-identical for any thread count.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 use panofleet_engine::resources::Parallelism;
 use serde::{Deserialize, Serialize};
 
@@ -147,6 +147,37 @@ fn floor_i32(v: Vec3) -> glam::IVec3 {
     glam::IVec3::new(f(v.x), f(v.y), f(v.z))
 }
 
+/// atan2(y, x) in radians to within 1e-5 (Abramowitz & Stegun 4.4.49's degree-9 polynomial
+/// for atan on [0, 1], extended by symmetry); an ERP pixel spans 3·10⁻³ rad at 1920 columns.
+/// Plain arithmetic, so the result is the same on every thread.
+#[inline]
+pub fn fast_atan2(y: f32, x: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den) = if ay > ax { (ax, ay) } else { (ay, ax) };
+    if !(den > 0.0) {
+        return if x < 0.0 && y.is_sign_positive() {
+            PI
+        } else if x < 0.0 {
+            -PI
+        } else {
+            0.0f32.copysign(y)
+        };
+    }
+    let t = num / den;
+    let t2 = t * t;
+    let mut a = t
+        * (0.999_866
+            + t2 * (-0.330_299_5 + t2 * (0.180_141 + t2 * (-0.085_133 + t2 * 0.020_835_1))));
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 { -a } else { a }
+}
+
 /// Calls `emit` for every block (block units) that the segment `a → b` (block units) passes
 /// through, in order.
 #[inline]
@@ -196,8 +227,12 @@ fn walk_blocks(a: Vec3, b: Vec3, mut emit: impl FnMut(i32, i32, i32)) {
         t_max[axis] += t_delta[axis];
         emit(cell.x, cell.y, cell.z);
         if cell == end {
-            break;
+            return;
         }
+    }
+    // Rounding stopped the walk short: the end block is always part of the segment.
+    if cell != end {
+        emit(end.x, end.y, end.z);
     }
 }
 
@@ -217,13 +252,17 @@ fn band_keys(
     let tasks = h.div_ceil(ROWS_PER_TASK);
     let mut out: Vec<(Vec<u64>, usize)> = vec![(Vec::new(), 0); tasks];
     let inv_block = 1.0 / block_size;
-    let origin = tf.centre * inv_block;
+    let origin = Vec3A::from(tf.centre * inv_block);
+    let rot = glam::Mat3A::from(tf.camera_to_world) * inv_block;
     par.for_each_chunk_mut(&mut out, 1, |t, slot| {
         let (keys, valid) = &mut slot[0];
         // The last few keys pushed: neighbouring pixels touch the same blocks, so most
         // repeats are caught here instead of being sorted away.
         let mut recent = [u64::MAX; 16];
         let mut slot = 0usize;
+        // Bounds (block units) of the block the last walked segment ended in.
+        let mut last_lo = Vec3A::splat(f32::INFINITY);
+        let mut last_hi = Vec3A::splat(f32::NEG_INFINITY);
         for r in t * ROWS_PER_TASK..((t + 1) * ROWS_PER_TASK).min(h) {
             for c in 0..w {
                 let Some(d) = frame.depth_at(r * w + c) else {
@@ -233,9 +272,19 @@ fn band_keys(
                     continue;
                 }
                 *valid += 1;
-                let dir = tf.camera_to_world * rays.ray(c, r) * inv_block;
+                let dir = rot * Vec3A::from(rays.ray(c, r));
                 let a = origin + dir * (d - trunc).max(0.0);
                 let b = origin + dir * (d + trunc);
+                // Fast path (float compares only): the whole segment lies in the block the
+                // previous segment ended in, which was emitted then.
+                let inside = |p: Vec3A| p.cmpge(last_lo).all() && p.cmplt(last_hi).all();
+                if inside(a) && inside(b) {
+                    continue;
+                }
+                let (a, b) = (Vec3::from(a), Vec3::from(b));
+                let end = floor_i32(b);
+                last_lo = end.as_vec3a();
+                last_hi = last_lo + Vec3A::ONE;
                 walk_blocks(a, b, |x, y, z| {
                     let key = BlockKey::new(x, y, z);
                     if key.in_range() {
@@ -433,8 +482,8 @@ impl UpdateContext<'_> {
                             if !(range > 0.0) {
                                 continue;
                             }
-                            let lon = p.x.atan2(p.z);
-                            let lat = (-p.y).atan2(horizontal2.sqrt());
+                            let lon = fast_atan2(p.x, p.z);
+                            let lat = fast_atan2(-p.y, horizontal2.sqrt());
                             let col = (lon * std::f32::consts::FRAC_1_PI * 0.5 + 0.5) * fw;
                             let row = (-lat * std::f32::consts::FRAC_1_PI + 0.5) * fh;
                             // col, row are pixel coordinates + 0.5: floor gives the nearest.
@@ -581,6 +630,22 @@ mod tests {
             yaw: 0.0,
         });
         (Projection::Pinhole(k), pose, vec![depth; 32 * 24])
+    }
+
+    #[test]
+    fn fast_atan2_is_within_1e5_of_atan2() {
+        let mut worst = 0.0f32;
+        for i in 0..2000 {
+            let a = (i as f32 / 1000.0 - 1.0) * std::f32::consts::PI;
+            for r in [1e-3f32, 0.7, 5.0] {
+                let (y, x) = (a.sin() * r, a.cos() * r);
+                worst = worst.max((fast_atan2(y, x) - y.atan2(x)).abs());
+            }
+        }
+        assert!(worst < 1.2e-5, "{worst}");
+        assert_eq!(fast_atan2(0.0, -1.0), std::f32::consts::PI);
+        assert_eq!(fast_atan2(1.0, 0.0), std::f32::consts::FRAC_PI_2);
+        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
     }
 
     #[test]

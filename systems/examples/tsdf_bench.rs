@@ -16,7 +16,9 @@
 //! `ours_<sequence>_<voxel>.ply` and `ours.json`. `--compare` then reads Open3D's meshes
 //! (`open3d_<sequence>_<voxel>.ply`, from the script) and prints the F-score between the two
 //! at 1 cm and each against the ground truth at 5 cm. `--only phone` fuses one sequence;
-//! `--no-eval` skips the evaluation (its F-score column then compares the mesh with itself).
+//! `--no-eval` skips the evaluation (its F-score column then compares the mesh with itself);
+//! `--ignore-labels 6,7` masks robots and the operator. `--out` may also name a folder that
+//! `panofleet capture scenes/capture-room.ron` wrote (same camera names): it is used as is.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -218,6 +220,7 @@ fn fuse_all(
     par: &Parallelism,
     only: Option<&str>,
     with_eval: bool,
+    ignore: &[u8],
 ) -> serde_json::Value {
     let gt = ColouredMesh::read_ply(&out.join("ground_truth/mesh.ply")).unwrap();
     let eval = EvalOptions::default();
@@ -232,18 +235,25 @@ fn fuse_all(
     {
         let seq = Sequence::open(&out.join(seq_name), ReadOptions::default()).unwrap();
         let frames: Vec<Frame> = (0..seq.len()).map(|i| seq.read_frame(i).unwrap()).collect();
+        let masks: Vec<Option<Vec<bool>>> = frames.iter().map(|f| f.label_mask(ignore)).collect();
         let mut culler = VisibilityCuller::for_mesh(&gt, &eval);
         if with_eval {
-            for f in &frames {
-                culler.observe(&f.view(None), par);
+            for (f, mask) in frames.iter().zip(&masks) {
+                culler.observe(&f.view(mask.as_deref()), par);
             }
         }
         for voxel in VOXELS {
             let mut v = TsdfVolume::new(TsdfConfig::with_voxel_size(voxel)).unwrap();
             let mut times = Vec::new();
-            for f in &frames {
+            for (f, mask) in frames.iter().zip(&masks) {
                 let t = Instant::now();
-                integrate(&mut v, &f.view(None), &IntegrationOptions::default(), par).unwrap();
+                integrate(
+                    &mut v,
+                    &f.view(mask.as_deref()),
+                    &IntegrationOptions::default(),
+                    par,
+                )
+                .unwrap();
                 times.push(t.elapsed().as_secs_f64());
             }
             let t = Instant::now();
@@ -354,11 +364,15 @@ fn main() {
         );
     }
     let only = arg("--only");
+    let ignore: Vec<u8> = arg("--ignore-labels")
+        .map(|l| l.split(',').filter_map(|v| v.parse().ok()).collect())
+        .unwrap_or_default();
     let report = fuse_all(
         &out,
         &par,
         only.as_deref(),
         !args.iter().any(|a| a == "--no-eval"),
+        &ignore,
     );
     std::fs::write(
         out.join("ours.json"),

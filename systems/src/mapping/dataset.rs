@@ -251,7 +251,7 @@ pub fn read_pose(path: &Path) -> Result<CameraPose, DatasetError> {
     Ok(pose)
 }
 
-/// Reads a 3×3 (or 4×4, ScanNet) intrinsics file for images of `width × height`.
+/// Reads a 3×3 (or 4×4, ScanNet) intrinsics file for images of `width × height` pixels.
 pub fn read_intrinsics(
     path: &Path,
     width: u32,
@@ -268,18 +268,19 @@ pub fn read_intrinsics(
         16 => (v[0], v[2], v[5], v[6]),
         n => return Err(bad(format!("{n} numbers, a 3×3 or 4×4 K needs 9 or 16"))),
     };
-    let k = PinholeIntrinsics {
+    if !([fx, fy].iter().all(|f| *f > 0.0 && f.is_finite()) && cx.is_finite() && cy.is_finite()) {
+        return Err(bad(format!(
+            "fx {fx} fy {fy} cx {cx} cy {cy}: focal lengths must be positive and finite"
+        )));
+    }
+    Ok(PinholeIntrinsics {
         fx,
         fy,
         cx,
         cy,
         width,
         height,
-    };
-    Projection::Pinhole(k)
-        .validate()
-        .map_err(|e| bad(e.to_string()))?;
-    Ok(k)
+    })
 }
 
 fn decode(path: &Path) -> Result<DynamicImage, DatasetError> {
@@ -783,6 +784,39 @@ mod tests {
         assert_eq!(calls, vec![(1, 2), (2, 2)]);
         assert_eq!(report.frames, 2);
         assert!(vol.block_count() > 0);
+    }
+
+    #[test]
+    fn scannet_layout_with_larger_colour_images() {
+        let dir = write_sequence("scannet");
+        std::fs::remove_file(dir.0.join("intrinsics.txt")).unwrap();
+        std::fs::create_dir_all(dir.0.join("intrinsic")).unwrap();
+        let k = PinholeIntrinsics::from_fov(16, 12, 1.0, 0.8);
+        let four = |k: &PinholeIntrinsics| {
+            format!(
+                "{} 0 {} 0\n0 {} {} 0\n0 0 1 0\n0 0 0 1\n",
+                k.fx, k.cx, k.fy, k.cy
+            )
+        };
+        std::fs::write(dir.0.join("intrinsic/intrinsic_depth.txt"), four(&k)).unwrap();
+        let kc = PinholeIntrinsics::from_fov(32, 24, 1.0, 0.8);
+        std::fs::write(dir.0.join("intrinsic/intrinsic_color.txt"), four(&kc)).unwrap();
+        // Colour twice the depth's size, left half red, right half blue.
+        let colour: ImageBuffer<Rgb<u8>, Vec<u8>> = ImageBuffer::from_fn(32, 24, |x, _| {
+            if x < 16 {
+                Rgb([250, 0, 0])
+            } else {
+                Rgb([0, 0, 250])
+            }
+        });
+        colour.save(dir.0.join("color/00000000.png")).unwrap();
+        std::fs::remove_file(dir.0.join("color/00000000.jpg")).unwrap();
+        let seq = Sequence::open(&dir.0, ReadOptions::default()).unwrap();
+        let f = seq.read_frame(0).unwrap();
+        let c = f.colour.unwrap();
+        assert_eq!(c.len(), 16 * 12 * 3);
+        assert!(c[0] > 200 && c[2] < 50, "left is red");
+        assert!(c[15 * 3 + 2] > 200, "right is blue");
     }
 
     #[test]

@@ -4,9 +4,12 @@
 //! (range along the ray, each voxel projected to longitude / latitude as LiDAR range-image
 //! fusion does; no cube conversion).
 //!
-//! Per frame: (1) allocation — every valid depth pixel's ray segment from depth − truncation
-//! to depth + truncation is walked through the block grid (Amanatides–Woo), the touched
-//! keys are merged, sorted and deduplicated, and missing blocks are allocated in key order;
+//! Per frame: (1) allocation — for every valid depth pixel's ray segment from depth −
+//! truncation to depth + truncation, the blocks of the box spanned by the block of its near
+//! end and the block of its far end (every block the segment crosses, plus, where it crosses
+//! near a block edge, the one or few blocks diagonal to the crossing; a segment inside the
+//! previous pixel's box adds nothing), merged, sorted and deduplicated, missing blocks
+//! allocated in key order;
 //! (2) with free-space carving, every allocated block that some ray may pass in front of its
 //! surface is added (a conservative footprint test against a tile-wise maximum of the depth
 //! image); (3) update — in parallel over blocks, each block's 512 voxels by exactly one task:
@@ -21,6 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use super::frame::{DepthFrame, FrameError, Projection, WorldToCamera};
 use super::volume::{BLOCK_SIDE, BlockKey, TsdfVolume, VoxelBlock, voxel_index};
+use crate::render::PinholeIntrinsics;
 
 /// How much one observation counts.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -178,77 +182,47 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
     if y < 0.0 { -a } else { a }
 }
 
-/// Calls `emit` for every block (block units) that the segment `a → b` (block units) passes
-/// through, in order.
-#[inline]
-fn walk_blocks(a: Vec3, b: Vec3, mut emit: impl FnMut(i32, i32, i32)) {
-    let mut cell = floor_i32(a);
-    let end = floor_i32(b);
-    emit(cell.x, cell.y, cell.z);
-    if cell == end {
-        return;
-    }
-    let d = b - a;
-    let step = d.signum().as_ivec3();
-    let next_boundary = |o: f32, c: i32, s: i32| {
-        if s > 0 {
-            (c + 1) as f32 - o
-        } else {
-            o - c as f32
+/// The frame's usable depth per pixel: the measurement where it is valid, unmasked and within
+/// `[min_depth, max_depth]`, else 0 (computed once, read by every later step).
+fn usable_depth(frame: &DepthFrame, options: &IntegrationOptions, par: &Parallelism) -> Vec<f32> {
+    let w = frame.projection.width() as usize;
+    let mut out = vec![0.0f32; frame.depth.len()];
+    par.for_each_chunk_mut(&mut out, w * ROWS_PER_TASK, |t, chunk| {
+        let base = t * w * ROWS_PER_TASK;
+        let src = &frame.depth[base..base + chunk.len()];
+        let (lo, hi) = (options.min_depth, options.max_depth);
+        for (o, &d) in chunk.iter_mut().zip(src) {
+            // NaN fails both comparisons; +∞ fails the second.
+            *o = if d > 0.0 && d >= lo && d <= hi {
+                d
+            } else {
+                0.0
+            };
         }
-    };
-    let t_for = |dist: f32, dd: f32| {
-        if dd != 0.0 {
-            dist / dd.abs()
-        } else {
-            f32::INFINITY
+        if let Some(mask) = frame.mask {
+            for (o, &m) in chunk.iter_mut().zip(&mask[base..base + src.len()]) {
+                if !m {
+                    *o = 0.0;
+                }
+            }
         }
-    };
-    let mut t_max = Vec3::new(
-        t_for(next_boundary(a.x, cell.x, step.x), d.x),
-        t_for(next_boundary(a.y, cell.y, step.y), d.y),
-        t_for(next_boundary(a.z, cell.z, step.z), d.z),
-    );
-    let t_delta = Vec3::new(t_for(1.0, d.x), t_for(1.0, d.y), t_for(1.0, d.z));
-    // A segment crosses at most |Δ| + 1 boundaries per axis; bound the walk anyway.
-    let limit = (end - cell).abs().element_sum() + 3;
-    for _ in 0..limit {
-        let axis = if t_max.x <= t_max.y && t_max.x <= t_max.z {
-            0
-        } else if t_max.y <= t_max.z {
-            1
-        } else {
-            2
-        };
-        if t_max[axis] > 1.0 {
-            break;
-        }
-        cell[axis] += step[axis];
-        t_max[axis] += t_delta[axis];
-        emit(cell.x, cell.y, cell.z);
-        if cell == end {
-            return;
-        }
-    }
-    // Rounding stopped the walk short: the end block is always part of the segment.
-    if cell != end {
-        emit(end.x, end.y, end.z);
-    }
+    });
+    out
 }
 
-/// The sorted, deduplicated packed keys of the blocks in the truncation band of `frame`,
-/// and the number of valid pixels.
+/// The sorted, deduplicated packed keys of the blocks in the truncation band of the usable
+/// `depth` (0 = none), and the number of pixels with a depth.
 fn band_keys(
-    frame: &DepthFrame,
+    projection: &Projection,
+    depth: &[f32],
     tf: &WorldToCamera,
     rays: &RayTables,
-    options: &IntegrationOptions,
     trunc: f32,
     block_size: f32,
     par: &Parallelism,
 ) -> (Vec<u64>, usize) {
-    let w = frame.projection.width() as usize;
-    let h = frame.projection.height() as usize;
+    let w = projection.width() as usize;
+    let h = projection.height() as usize;
     let tasks = h.div_ceil(ROWS_PER_TASK);
     let mut out: Vec<(Vec<u64>, usize)> = vec![(Vec::new(), 0); tasks];
     let inv_block = 1.0 / block_size;
@@ -259,43 +233,51 @@ fn band_keys(
         // The last few keys pushed: neighbouring pixels touch the same blocks, so most
         // repeats are caught here instead of being sorted away.
         let mut recent = [u64::MAX; 16];
-        let mut slot = 0usize;
-        // Bounds (block units) of the block the last walked segment ended in.
-        let mut last_lo = Vec3A::splat(f32::INFINITY);
-        let mut last_hi = Vec3A::splat(f32::NEG_INFINITY);
+        let mut next = 0usize;
+        // The box of blocks (block units, [lo, hi)) emitted for the last segment: a segment
+        // inside it (a convex set) touches only blocks already emitted.
+        let mut box_lo = Vec3A::splat(f32::INFINITY);
+        let mut box_hi = Vec3A::splat(f32::NEG_INFINITY);
         for r in t * ROWS_PER_TASK..((t + 1) * ROWS_PER_TASK).min(h) {
-            for c in 0..w {
-                let Some(d) = frame.depth_at(r * w + c) else {
-                    continue;
-                };
-                if d < options.min_depth || d > options.max_depth {
+            for (c, &d) in depth[r * w..(r + 1) * w].iter().enumerate() {
+                if d <= 0.0 {
                     continue;
                 }
                 *valid += 1;
                 let dir = rot * Vec3A::from(rays.ray(c, r));
                 let a = origin + dir * (d - trunc).max(0.0);
                 let b = origin + dir * (d + trunc);
-                // Fast path (float compares only): the whole segment lies in the block the
-                // previous segment ended in, which was emitted then.
-                let inside = |p: Vec3A| p.cmpge(last_lo).all() && p.cmplt(last_hi).all();
+                let inside = |p: Vec3A| p.cmpge(box_lo).all() && p.cmplt(box_hi).all();
                 if inside(a) && inside(b) {
                     continue;
                 }
-                let (a, b) = (Vec3::from(a), Vec3::from(b));
-                let end = floor_i32(b);
-                last_lo = end.as_vec3a();
-                last_hi = last_lo + Vec3A::ONE;
-                walk_blocks(a, b, |x, y, z| {
-                    let key = BlockKey::new(x, y, z);
-                    if key.in_range() {
-                        let k = key.pack();
-                        if !recent.contains(&k) {
-                            keys.push(k);
-                            recent[slot] = k;
-                            slot = (slot + 1) % recent.len();
+                let (ca, cb) = (floor_i32(Vec3::from(a)), floor_i32(Vec3::from(b)));
+                let (lo, hi) = (ca.min(cb), ca.max(cb));
+                let mut all_in_range = true;
+                for z in lo.z..=hi.z {
+                    for y in lo.y..=hi.y {
+                        for x in lo.x..=hi.x {
+                            let key = BlockKey::new(x, y, z);
+                            if !key.in_range() {
+                                all_in_range = false;
+                                continue;
+                            }
+                            let k = key.pack();
+                            if !recent.contains(&k) {
+                                keys.push(k);
+                                recent[next] = k;
+                                next = (next + 1) % recent.len();
+                            }
                         }
                     }
-                });
+                }
+                if all_in_range {
+                    box_lo = lo.as_vec3a();
+                    box_hi = (hi + glam::IVec3::ONE).as_vec3a();
+                } else {
+                    box_lo = Vec3A::splat(f32::INFINITY);
+                    box_hi = Vec3A::splat(f32::NEG_INFINITY);
+                }
             }
         }
         keys.sort_unstable();
@@ -316,20 +298,15 @@ struct DepthTiles {
 }
 
 impl DepthTiles {
-    fn new(frame: &DepthFrame, options: &IntegrationOptions) -> Self {
-        let w = frame.projection.width() as usize;
-        let h = frame.projection.height() as usize;
+    fn new(projection: &Projection, depth: &[f32]) -> Self {
+        let w = projection.width() as usize;
+        let h = projection.height() as usize;
         let (cols, rows) = (w.div_ceil(TILE), h.div_ceil(TILE));
         let mut max = vec![0.0f32; cols * rows];
         for r in 0..h {
             for c in 0..w {
-                if let Some(d) = frame.depth_at(r * w + c)
-                    && d >= options.min_depth
-                    && d <= options.max_depth
-                {
-                    let t = &mut max[(r / TILE) * cols + c / TILE];
-                    *t = t.max(d);
-                }
+                let t = &mut max[(r / TILE) * cols + c / TILE];
+                *t = t.max(depth[r * w + c]);
             }
         }
         Self { cols, rows, max }
@@ -351,17 +328,17 @@ impl DepthTiles {
 /// of a measured surface of the frame (a conservative test: `true` when unsure).
 fn block_may_be_seen(
     key: BlockKey,
-    frame: &DepthFrame,
+    projection: &Projection,
     tf: &WorldToCamera,
     tiles: &DepthTiles,
     voxel_size: f32,
     trunc: f32,
 ) -> bool {
-    let w = frame.projection.width() as usize;
-    let h = frame.projection.height() as usize;
+    let w = projection.width() as usize;
+    let h = projection.height() as usize;
     let lo = key.origin_voxel().as_vec3() * voxel_size;
     let side = (BLOCK_SIDE - 1) as f32 * voxel_size;
-    match frame.projection {
+    match projection {
         Projection::Pinhole(_) => {
             let (mut c0, mut c1, mut r0, mut r1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
             let mut min_z = f32::MAX;
@@ -374,7 +351,7 @@ fn block_may_be_seen(
                     );
                 let p = tf.apply(corner);
                 min_z = min_z.min(p.z);
-                match frame.projection.project(p) {
+                match projection.project(p) {
                     Some((c, r, _)) => {
                         c0 = c0.min(c);
                         c1 = c1.max(c);
@@ -435,103 +412,154 @@ fn block_may_be_seen(
 
 /// Constants of one frame's voxel update.
 struct UpdateContext<'a> {
-    frame: &'a DepthFrame<'a>,
+    projection: Projection,
+    /// Usable depth per pixel (0 = none).
+    depth: &'a [f32],
+    colour: Option<&'a [u8]>,
     tf: WorldToCamera,
-    options: IntegrationOptions,
+    weighting: Weighting,
     voxel_size: f32,
     trunc: f32,
     max_weight: f32,
 }
 
+/// Folds one observation (signed distance `sdf`, measured depth `d`, pixel `pixel`) into
+/// voxel `j`.
+#[inline(always)]
+fn fuse_voxel(
+    ctx: &UpdateContext,
+    block: &mut VoxelBlock,
+    j: usize,
+    sdf: f32,
+    d: f32,
+    pixel: usize,
+) {
+    let weight = match ctx.weighting {
+        Weighting::Constant => 1.0,
+        Weighting::InverseSquareDepth => {
+            let base = 1.0 / (d * d);
+            if sdf < -ctx.voxel_size {
+                base * (ctx.trunc + sdf) / (ctx.trunc - ctx.voxel_size)
+            } else {
+                base
+            }
+        }
+    };
+    if !(weight > 0.0) {
+        return;
+    }
+    let tsdf = sdf.min(ctx.trunc) / ctx.trunc;
+    let w0 = block.weight[j];
+    let w1 = w0 + weight;
+    let inv = 1.0 / w1;
+    block.tsdf[j] = (block.tsdf[j] * w0 + tsdf * weight) * inv;
+    if let Some(rgb) = ctx.colour {
+        let c = &mut block.colour[j];
+        let src = &rgb[pixel * 3..pixel * 3 + 3];
+        for k in 0..3 {
+            let mixed = (c[k] as f32 * w0 + src[k] as f32 * weight) * inv;
+            c[k] = (mixed + 0.5) as u8;
+        }
+    }
+    block.weight[j] = w1.min(ctx.max_weight);
+}
+
 impl UpdateContext<'_> {
     /// Updates one block; returns how many voxels changed.
     fn update_block(&self, key: BlockKey, block: &mut VoxelBlock) -> usize {
+        match self.projection {
+            Projection::Pinhole(k) => self.update_pinhole(key, block, &k),
+            Projection::Equirectangular { width, height } => {
+                self.update_erp(key, block, width as usize, height as usize)
+            }
+        }
+    }
+
+    /// Camera-frame position of voxel (0, 0, 0) of the block and the steps along x, y, z.
+    fn block_frame(&self, key: BlockKey) -> (Vec3, Vec3, Vec3, Vec3) {
         let s = self.voxel_size;
         let o = key.origin_voxel().as_vec3() * s;
-        let p0 = self.tf.apply(o);
-        let ax = self.tf.rotation.x_axis * s;
-        let ay = self.tf.rotation.y_axis * s;
-        let az = self.tf.rotation.z_axis * s;
-        let frame = self.frame;
-        let w = frame.projection.width() as usize;
-        let h = frame.projection.height() as usize;
-        let (fw, fh) = (w as f32, h as f32);
-        let inv_trunc = 1.0 / self.trunc;
+        (
+            self.tf.apply(o),
+            self.tf.rotation.x_axis * s,
+            self.tf.rotation.y_axis * s,
+            self.tf.rotation.z_axis * s,
+        )
+    }
+
+    fn update_pinhole(
+        &self,
+        key: BlockKey,
+        block: &mut VoxelBlock,
+        k: &PinholeIntrinsics,
+    ) -> usize {
+        let (p0, ax, ay, az) = self.block_frame(key);
+        let (fx, fy) = (k.fx as f32, k.fy as f32);
+        // +0.5: the truncation of u + 0.5 is the nearest pixel.
+        let (cx, cy) = (k.cx as f32 + 0.5, k.cy as f32 + 0.5);
+        let (w, fw, fh) = (k.width as usize, k.width as f32, k.height as f32);
+        let trunc = self.trunc;
         let mut changed = 0;
         for z in 0..BLOCK_SIDE {
             for y in 0..BLOCK_SIDE {
                 let row_base = p0 + ay * y as f32 + az * z as f32;
                 for x in 0..BLOCK_SIDE {
                     let p = row_base + ax * x as f32;
-                    let (pixel, voxel_depth) = match frame.projection {
-                        Projection::Pinhole(k) => {
-                            if !(p.z > 0.0) {
-                                continue;
-                            }
-                            let inv = 1.0 / p.z;
-                            let u = k.fx as f32 * p.x * inv + k.cx as f32 + 0.5;
-                            let v = k.fy as f32 * p.y * inv + k.cy as f32 + 0.5;
-                            if !(u >= 0.0 && u < fw && v >= 0.0 && v < fh) {
-                                continue;
-                            }
-                            (v as usize * w + u as usize, p.z)
-                        }
-                        Projection::Equirectangular { .. } => {
-                            let horizontal2 = p.x * p.x + p.z * p.z;
-                            let range = (horizontal2 + p.y * p.y).sqrt();
-                            if !(range > 0.0) {
-                                continue;
-                            }
-                            let lon = fast_atan2(p.x, p.z);
-                            let lat = fast_atan2(-p.y, horizontal2.sqrt());
-                            let col = (lon * std::f32::consts::FRAC_1_PI * 0.5 + 0.5) * fw;
-                            let row = (-lat * std::f32::consts::FRAC_1_PI + 0.5) * fh;
-                            // col, row are pixel coordinates + 0.5: floor gives the nearest.
-                            let c = col as usize;
-                            let c = if c >= w { c - w } else { c };
-                            let r = (row as usize).min(h - 1);
-                            (r * w + c, range)
-                        }
-                    };
-                    let Some(d) = frame.depth_at(pixel) else {
-                        continue;
-                    };
-                    if d < self.options.min_depth || d > self.options.max_depth {
+                    if !(p.z > 0.0) {
                         continue;
                     }
-                    let sdf = d - voxel_depth;
-                    if sdf < -self.trunc {
+                    let inv = 1.0 / p.z;
+                    let u = fx * p.x * inv + cx;
+                    let v = fy * p.y * inv + cy;
+                    if !(u >= 0.0 && u < fw && v >= 0.0 && v < fh) {
                         continue;
                     }
-                    let weight = match self.options.weighting {
-                        Weighting::Constant => 1.0,
-                        Weighting::InverseSquareDepth => {
-                            let base = 1.0 / (d * d);
-                            if sdf < -s {
-                                base * (self.trunc + sdf) / (self.trunc - s)
-                            } else {
-                                base
-                            }
-                        }
-                    };
-                    if !(weight > 0.0) {
+                    let pixel = v as usize * w + u as usize;
+                    let d = self.depth[pixel];
+                    let sdf = d - p.z;
+                    if !(d > 0.0) || sdf < -trunc {
                         continue;
                     }
-                    let j = voxel_index(x, y, z);
-                    let tsdf = sdf.min(self.trunc) * inv_trunc;
-                    let w0 = block.weight[j];
-                    let w1 = w0 + weight;
-                    let inv = 1.0 / w1;
-                    block.tsdf[j] = (block.tsdf[j] * w0 + tsdf * weight) * inv;
-                    if let Some(rgb) = frame.colour {
-                        let c = &mut block.colour[j];
-                        for k in 0..3 {
-                            let mixed =
-                                (c[k] as f32 * w0 + rgb[pixel * 3 + k] as f32 * weight) * inv;
-                            c[k] = (mixed + 0.5) as u8;
-                        }
+                    fuse_voxel(self, block, voxel_index(x, y, z), sdf, d, pixel);
+                    changed += 1;
+                }
+            }
+        }
+        changed
+    }
+
+    fn update_erp(&self, key: BlockKey, block: &mut VoxelBlock, w: usize, h: usize) -> usize {
+        let (p0, ax, ay, az) = self.block_frame(key);
+        let (fw, fh) = (w as f32, h as f32);
+        let col_scale = std::f32::consts::FRAC_1_PI * 0.5 * fw;
+        let row_scale = -std::f32::consts::FRAC_1_PI * fh;
+        let trunc = self.trunc;
+        let mut changed = 0;
+        for z in 0..BLOCK_SIDE {
+            for y in 0..BLOCK_SIDE {
+                let row_base = p0 + ay * y as f32 + az * z as f32;
+                for x in 0..BLOCK_SIDE {
+                    let p = row_base + ax * x as f32;
+                    let horizontal2 = p.x * p.x + p.z * p.z;
+                    let range = (horizontal2 + p.y * p.y).sqrt();
+                    if !(range > 0.0) {
+                        continue;
                     }
-                    block.weight[j] = w1.min(self.max_weight);
+                    let lon = fast_atan2(p.x, p.z);
+                    let lat = fast_atan2(-p.y, horizontal2.sqrt());
+                    // Pixel coordinates + 0.5: truncation gives the nearest pixel.
+                    let col = lon * col_scale + 0.5 * fw;
+                    let row = lat * row_scale + 0.5 * fh;
+                    let c = col as usize;
+                    let c = if c >= w { c - w } else { c };
+                    let r = (row as usize).min(h - 1);
+                    let pixel = r * w + c;
+                    let d = self.depth[pixel];
+                    let sdf = d - range;
+                    if !(d > 0.0) || sdf < -trunc {
+                        continue;
+                    }
+                    fuse_voxel(self, block, voxel_index(x, y, z), sdf, d, pixel);
                     changed += 1;
                 }
             }
@@ -552,11 +580,12 @@ pub fn integrate(
     let trunc = config.truncation();
     let tf = WorldToCamera::of_pose(&frame.pose);
     let rays = RayTables::new(&frame.projection);
+    let depth = usable_depth(frame, options, parallelism);
     let (keys, valid_pixels) = band_keys(
-        frame,
+        &frame.projection,
+        &depth,
         &tf,
         &rays,
-        options,
         trunc,
         config.block_size(),
         parallelism,
@@ -570,9 +599,17 @@ pub fn integrate(
     }
     let mut carved_blocks = 0;
     if options.carve_free_space {
-        let tiles = DepthTiles::new(frame, options);
+        let tiles = DepthTiles::new(&frame.projection, &depth);
         for (i, key) in volume.keys().iter().enumerate() {
-            if !selected[i] && block_may_be_seen(*key, frame, &tf, &tiles, config.voxel_size, trunc)
+            if !selected[i]
+                && block_may_be_seen(
+                    *key,
+                    &frame.projection,
+                    &tf,
+                    &tiles,
+                    config.voxel_size,
+                    trunc,
+                )
             {
                 selected[i] = true;
                 carved_blocks += 1;
@@ -581,9 +618,11 @@ pub fn integrate(
     }
     let stamp = volume.begin_change();
     let ctx = UpdateContext {
-        frame,
+        projection: frame.projection,
+        depth: &depth,
+        colour: frame.colour,
         tf,
-        options: *options,
+        weighting: options.weighting,
         voxel_size: config.voxel_size,
         trunc,
         max_weight: config.max_weight.unwrap_or(f32::INFINITY),
@@ -646,22 +685,6 @@ mod tests {
         assert_eq!(fast_atan2(0.0, -1.0), std::f32::consts::PI);
         assert_eq!(fast_atan2(1.0, 0.0), std::f32::consts::FRAC_PI_2);
         assert_eq!(fast_atan2(0.0, 0.0), 0.0);
-    }
-
-    #[test]
-    fn block_walk_visits_each_crossed_block_once_in_order() {
-        let mut seen = Vec::new();
-        walk_blocks(
-            Vec3::new(0.5, 0.5, 0.5),
-            Vec3::new(2.5, 1.5, 0.5),
-            |x, y, z| seen.push(IVec3::new(x, y, z)),
-        );
-        assert_eq!(seen.first(), Some(&IVec3::new(0, 0, 0)));
-        assert_eq!(seen.last(), Some(&IVec3::new(2, 1, 0)));
-        assert_eq!(seen.len(), 4);
-        for w in seen.windows(2) {
-            assert_eq!((w[1] - w[0]).abs().element_sum(), 1);
-        }
     }
 
     #[test]

@@ -17,7 +17,8 @@
 //! (`open3d_<sequence>_<voxel>.ply`, from the script) and prints the F-score between the two
 //! at 1 cm and each against the ground truth at 5 cm. `--only phone` fuses one sequence;
 //! `--no-eval` skips the evaluation (its F-score column then compares the mesh with itself);
-//! `--ignore-labels 6,7` masks robots and the operator. `--out` may also name a folder that
+//! `--ignore-labels 6,7` masks robots and the operator; `--truncate-pixels` looks pixels up as
+//! Open3D does (⌊u⌋ instead of the nearest pixel) to separate that convention from the rest. `--out` may also name a folder that
 //! `panofleet capture scenes/capture-room.ron` wrote (same camera names): it is used as is.
 
 use std::path::{Path, PathBuf};
@@ -35,8 +36,8 @@ use panofleet_systems::mapping::evaluation::{
     EvalOptions, EvalReport, Sampling, VisibilityCuller, evaluate_meshes,
 };
 use panofleet_systems::mapping::{
-    ColouredMesh, Frame, IntegrationOptions, MeshOptions, TsdfConfig, TsdfVolume, extract_mesh,
-    integrate,
+    ColouredMesh, Frame, IntegrationOptions, MeshOptions, PixelLookup, TsdfConfig, TsdfVolume,
+    extract_mesh, integrate,
 };
 use panofleet_systems::render::material::surface_of;
 use panofleet_systems::render::{
@@ -221,6 +222,7 @@ fn fuse_all(
     only: Option<&str>,
     with_eval: bool,
     ignore: &[u8],
+    integration: IntegrationOptions,
 ) -> serde_json::Value {
     let gt = ColouredMesh::read_ply(&out.join("ground_truth/mesh.ply")).unwrap();
     let eval = EvalOptions::default();
@@ -247,13 +249,7 @@ fn fuse_all(
             let mut times = Vec::new();
             for (f, mask) in frames.iter().zip(&masks) {
                 let t = Instant::now();
-                integrate(
-                    &mut v,
-                    &f.view(mask.as_deref()),
-                    &IntegrationOptions::default(),
-                    par,
-                )
-                .unwrap();
+                integrate(&mut v, &f.view(mask.as_deref()), &integration, par).unwrap();
                 times.push(t.elapsed().as_secs_f64());
             }
             let t = Instant::now();
@@ -373,6 +369,14 @@ fn main() {
         only.as_deref(),
         !args.iter().any(|a| a == "--no-eval"),
         &ignore,
+        IntegrationOptions {
+            pixel_lookup: if args.iter().any(|a| a == "--truncate-pixels") {
+                PixelLookup::Truncate
+            } else {
+                PixelLookup::Nearest
+            },
+            ..IntegrationOptions::default()
+        },
     );
     std::fs::write(
         out.join("ours.json"),

@@ -37,6 +37,17 @@ pub enum Weighting {
     InverseSquareDepth,
 }
 
+/// Which pixel a voxel that projects to continuous coordinates (u, v) reads.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PixelLookup {
+    /// The nearest pixel, ⌊u + 0.5⌋ (pixel centres at integers, docs/capture.md).
+    #[default]
+    Nearest,
+    /// ⌊u⌋, as Open3D's VoxelBlockGrid does (half a pixel off under that convention); only
+    /// for comparisons with it. Pinhole frames only.
+    Truncate,
+}
+
 /// Integration settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -51,6 +62,8 @@ pub struct IntegrationOptions {
     /// something seen once (a passing robot, the camera operator) is pushed towards free space
     /// by later frames that see past it (default off).
     pub carve_free_space: bool,
+    /// Pixel lookup of pinhole frames (default nearest).
+    pub pixel_lookup: PixelLookup,
 }
 
 impl Default for IntegrationOptions {
@@ -60,6 +73,7 @@ impl Default for IntegrationOptions {
             max_depth: 10.0,
             weighting: Weighting::Constant,
             carve_free_space: false,
+            pixel_lookup: PixelLookup::Nearest,
         }
     }
 }
@@ -410,14 +424,39 @@ fn block_may_be_seen(
     }
 }
 
+/// A pixel as the voxel update reads it.
+#[derive(Clone, Copy, Debug, Default)]
+struct Pixel {
+    depth: f32,
+    colour: [u8; 3],
+}
+
+fn pack_pixels(depth: &[f32], colour: Option<&[u8]>, par: &Parallelism) -> Vec<Pixel> {
+    const CHUNK: usize = 16384;
+    let mut out = vec![Pixel::default(); depth.len()];
+    par.for_each_chunk_mut(&mut out, CHUNK, |t, chunk| {
+        let base = t * CHUNK;
+        for (k, p) in chunk.iter_mut().enumerate() {
+            let i = base + k;
+            p.depth = depth[i];
+            if let Some(c) = colour {
+                p.colour = [c[3 * i], c[3 * i + 1], c[3 * i + 2]];
+            }
+        }
+    });
+    out
+}
+
 /// Constants of one frame's voxel update.
 struct UpdateContext<'a> {
     projection: Projection,
-    /// Usable depth per pixel (0 = none).
-    depth: &'a [f32],
-    colour: Option<&'a [u8]>,
+    /// Per pixel: usable depth (0 = none) and colour, packed so that one cache line serves
+    /// both.
+    pixels: &'a [Pixel],
+    has_colour: bool,
     tf: WorldToCamera,
     weighting: Weighting,
+    pixel_offset: f32,
     voxel_size: f32,
     trunc: f32,
     max_weight: f32,
@@ -453,9 +492,9 @@ fn fuse_voxel(
     let w1 = w0 + weight;
     let inv = 1.0 / w1;
     block.tsdf[j] = (block.tsdf[j] * w0 + tsdf * weight) * inv;
-    if let Some(rgb) = ctx.colour {
+    if ctx.has_colour {
         let c = &mut block.colour[j];
-        let src = &rgb[pixel * 3..pixel * 3 + 3];
+        let src = &ctx.pixels[pixel].colour;
         for k in 0..3 {
             let mixed = (c[k] as f32 * w0 + src[k] as f32 * weight) * inv;
             c[k] = (mixed + 0.5) as u8;
@@ -495,8 +534,11 @@ impl UpdateContext<'_> {
     ) -> usize {
         let (p0, ax, ay, az) = self.block_frame(key);
         let (fx, fy) = (k.fx as f32, k.fy as f32);
-        // +0.5: the truncation of u + 0.5 is the nearest pixel.
-        let (cx, cy) = (k.cx as f32 + 0.5, k.cy as f32 + 0.5);
+        // +0.5 (nearest): the truncation of u + 0.5 is the nearest pixel.
+        let (cx, cy) = (
+            k.cx as f32 + self.pixel_offset,
+            k.cy as f32 + self.pixel_offset,
+        );
         let (w, fw, fh) = (k.width as usize, k.width as f32, k.height as f32);
         let trunc = self.trunc;
         let mut changed = 0;
@@ -515,7 +557,7 @@ impl UpdateContext<'_> {
                         continue;
                     }
                     let pixel = v as usize * w + u as usize;
-                    let d = self.depth[pixel];
+                    let d = self.pixels[pixel].depth;
                     let sdf = d - p.z;
                     if !(d > 0.0) || sdf < -trunc {
                         continue;
@@ -554,7 +596,7 @@ impl UpdateContext<'_> {
                     let c = if c >= w { c - w } else { c };
                     let r = (row as usize).min(h - 1);
                     let pixel = r * w + c;
-                    let d = self.depth[pixel];
+                    let d = self.pixels[pixel].depth;
                     let sdf = d - range;
                     if !(d > 0.0) || sdf < -trunc {
                         continue;
@@ -616,13 +658,18 @@ pub fn integrate(
             }
         }
     }
+    let pixels = pack_pixels(&depth, frame.colour, parallelism);
     let stamp = volume.begin_change();
     let ctx = UpdateContext {
         projection: frame.projection,
-        depth: &depth,
-        colour: frame.colour,
+        pixels: &pixels,
+        has_colour: frame.colour.is_some(),
         tf,
         weighting: options.weighting,
+        pixel_offset: match options.pixel_lookup {
+            PixelLookup::Nearest => 0.5,
+            PixelLookup::Truncate => 0.0,
+        },
         voxel_size: config.voxel_size,
         trunc,
         max_weight: config.max_weight.unwrap_or(f32::INFINITY),
@@ -635,6 +682,18 @@ pub fn integrate(
         .filter(|(i, _)| selected[*i])
         .map(|(i, (b, s))| (block_keys[i], b, s, 0))
         .collect();
+    // Blocks in image order (by the pixel their centre projects to), so that neighbouring
+    // tasks read neighbouring pixels; the order does not change any result.
+    let half = (BLOCK_SIDE as f32 - 1.0) * 0.5 * config.voxel_size;
+    work.sort_by_cached_key(|(key, ..)| {
+        let centre = ctx
+            .tf
+            .apply(key.origin_voxel().as_vec3() * config.voxel_size + half);
+        match ctx.projection.project(centre) {
+            Some((c, r, _)) => ((r.max(0.0) as u64 / 16) << 32) | (c.max(0.0) as u64),
+            None => u64::MAX,
+        }
+    });
     parallelism.for_each_chunk_mut(&mut work, BLOCKS_PER_TASK, |_, chunk| {
         for (key, block, block_stamp, changed) in chunk.iter_mut() {
             *changed = ctx.update_block(*key, block);
@@ -773,6 +832,47 @@ mod tests {
             integrate(&mut v, &bad, &opts, &Parallelism::serial()),
             Err(FrameError::Size { what: "depth", .. })
         ));
+    }
+
+    #[test]
+    fn erp_carving_clears_a_sphere_seen_once() {
+        // An ERP camera at the origin sees a sphere of range 1.5 m, then one of 3 m.
+        let mut v = TsdfVolume::new(TsdfConfig::with_voxel_size(0.1)).unwrap();
+        let projection = Projection::Equirectangular {
+            width: 128,
+            height: 64,
+        };
+        let pose = CameraPose::level(&CameraPlacement {
+            position: DVec3::ZERO,
+            yaw: 0.0,
+        });
+        let opts = IntegrationOptions {
+            carve_free_space: true,
+            ..Default::default()
+        };
+        let near = vec![1.5f32; 128 * 64];
+        let far = vec![3.0f32; 128 * 64];
+        for depth in [&near, &far, &far] {
+            let frame = DepthFrame {
+                projection,
+                pose,
+                depth,
+                colour: None,
+                mask: None,
+            };
+            integrate(&mut v, &frame, &opts, &Parallelism::with_threads(2)).unwrap();
+        }
+        // Voxels on the near sphere in several directions (world x forward, z up).
+        for p in [
+            IVec3::new(15, 0, 0),
+            IVec3::new(0, -15, 0),
+            IVec3::new(0, 0, 15),
+        ] {
+            let vox = v.voxel(p).unwrap();
+            assert!(vox.tsdf > 0.3 && vox.weight == 3.0, "{p}: {vox:?}");
+        }
+        // The far sphere is a surface: a voxel at 3 m straddles zero.
+        assert!(v.voxel(IVec3::new(-30, 0, 0)).unwrap().tsdf.abs() < 0.01);
     }
 
     #[test]

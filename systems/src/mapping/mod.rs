@@ -32,7 +32,7 @@ pub use dataset::{DatasetError, FuseOptions, FuseReport, Sequence, find_sequence
 pub use depth::{DepthEstimator, DepthModel, SensorNoise, SensorPreset};
 pub use evaluation::{EvalOptions, EvalReport, Sampling, VisibilityCuller, evaluate_meshes};
 pub use frame::{DepthFrame, Frame, FrameError, Projection};
-pub use integrate::{IntegrationOptions, IntegrationStats, Weighting, integrate};
+pub use integrate::{IntegrationOptions, IntegrationStats, PixelLookup, Weighting, integrate};
 pub use marching_cubes::{MeshExtractor, MeshOptions, extract_mesh};
 pub use mesh::{ColouredMesh, PlyError};
 pub use pose_drift::{DriftModel, PoseSource};

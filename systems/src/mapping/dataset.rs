@@ -820,6 +820,39 @@ mod tests {
     }
 
     #[test]
+    fn a_capture_folder_lists_its_sequences_and_fuses_them_together() {
+        let root = write_sequence("capture-root");
+        // Move the sequence into <camera>/views and copy it to <camera2>.
+        let cam = root.0.join("phone");
+        std::fs::create_dir_all(&cam).unwrap();
+        for d in ["depth", "pose", "color", "intrinsics.txt"] {
+            std::fs::rename(root.0.join(d), cam.join(d)).unwrap();
+        }
+        std::fs::create_dir_all(root.0.join("ground_truth")).unwrap();
+        let found = find_sequences(&root.0);
+        assert_eq!(found, vec![cam.clone()]);
+        let (vol, report) = fuse_sequence(
+            &root.0,
+            &FuseOptions::default(),
+            &Parallelism::serial(),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        assert_eq!(report.frames, 2);
+        assert!(!vol.is_empty());
+        let empty = root.0.join("ground_truth");
+        assert!(matches!(
+            fuse_sequence(
+                &empty,
+                &FuseOptions::default(),
+                &Parallelism::serial(),
+                &mut |_, _| {}
+            ),
+            Err(DatasetError::MissingFolder { .. })
+        ));
+    }
+
+    #[test]
     fn errors_name_the_file() {
         let dir = write_sequence("missing-pose");
         std::fs::remove_file(dir.0.join("pose/00000001.txt")).unwrap();

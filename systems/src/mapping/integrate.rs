@@ -196,18 +196,23 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
     if y < 0.0 { -a } else { a }
 }
 
-/// The frame's usable depth per pixel: the measurement where it is valid, unmasked and within
-/// `[min_depth, max_depth]`, else 0 (computed once, read by every later step).
-fn usable_depth(frame: &DepthFrame, options: &IntegrationOptions, par: &Parallelism) -> Vec<f32> {
+/// The frame's usable pixels: depth where it is valid, unmasked and within
+/// `[min_depth, max_depth]` (else 0), packed with the colour so that one cache line serves
+/// both; computed once, read by every later step.
+fn usable_pixels(
+    frame: &DepthFrame,
+    options: &IntegrationOptions,
+    par: &Parallelism,
+) -> Vec<Pixel> {
     let w = frame.projection.width() as usize;
-    let mut out = vec![0.0f32; frame.depth.len()];
+    let mut out = vec![Pixel::default(); frame.depth.len()];
     par.for_each_chunk_mut(&mut out, w * ROWS_PER_TASK, |t, chunk| {
         let base = t * w * ROWS_PER_TASK;
         let src = &frame.depth[base..base + chunk.len()];
         let (lo, hi) = (options.min_depth, options.max_depth);
         for (o, &d) in chunk.iter_mut().zip(src) {
-            // NaN fails both comparisons; +∞ fails the second.
-            *o = if d > 0.0 && d >= lo && d <= hi {
+            // NaN fails every comparison.
+            o.depth = if d > 0.0 && d >= lo && d <= hi && d < f32::INFINITY {
                 d
             } else {
                 0.0
@@ -216,8 +221,14 @@ fn usable_depth(frame: &DepthFrame, options: &IntegrationOptions, par: &Parallel
         if let Some(mask) = frame.mask {
             for (o, &m) in chunk.iter_mut().zip(&mask[base..base + src.len()]) {
                 if !m {
-                    *o = 0.0;
+                    o.depth = 0.0;
                 }
+            }
+        }
+        if let Some(rgb) = frame.colour {
+            let rgb = &rgb[base * 3..(base + src.len()) * 3];
+            for (o, c) in chunk.iter_mut().zip(rgb.chunks_exact(3)) {
+                o.colour = [c[0], c[1], c[2]];
             }
         }
     });
@@ -225,10 +236,10 @@ fn usable_depth(frame: &DepthFrame, options: &IntegrationOptions, par: &Parallel
 }
 
 /// The sorted, deduplicated packed keys of the blocks in the truncation band of the usable
-/// `depth` (0 = none), and the number of pixels with a depth.
+/// `pixels` (depth 0 = none), and the number of pixels with a depth.
 fn band_keys(
     projection: &Projection,
-    depth: &[f32],
+    pixels: &[Pixel],
     tf: &WorldToCamera,
     rays: &RayTables,
     trunc: f32,
@@ -253,7 +264,8 @@ fn band_keys(
         let mut box_lo = Vec3A::splat(f32::INFINITY);
         let mut box_hi = Vec3A::splat(f32::NEG_INFINITY);
         for r in t * ROWS_PER_TASK..((t + 1) * ROWS_PER_TASK).min(h) {
-            for (c, &d) in depth[r * w..(r + 1) * w].iter().enumerate() {
+            for (c, px) in pixels[r * w..(r + 1) * w].iter().enumerate() {
+                let d = px.depth;
                 if d <= 0.0 {
                     continue;
                 }
@@ -312,7 +324,7 @@ struct DepthTiles {
 }
 
 impl DepthTiles {
-    fn new(projection: &Projection, depth: &[f32]) -> Self {
+    fn new(projection: &Projection, pixels: &[Pixel]) -> Self {
         let w = projection.width() as usize;
         let h = projection.height() as usize;
         let (cols, rows) = (w.div_ceil(TILE), h.div_ceil(TILE));
@@ -320,7 +332,7 @@ impl DepthTiles {
         for r in 0..h {
             for c in 0..w {
                 let t = &mut max[(r / TILE) * cols + c / TILE];
-                *t = t.max(depth[r * w + c]);
+                *t = t.max(pixels[r * w + c].depth);
             }
         }
         Self { cols, rows, max }
@@ -429,22 +441,6 @@ fn block_may_be_seen(
 struct Pixel {
     depth: f32,
     colour: [u8; 3],
-}
-
-fn pack_pixels(depth: &[f32], colour: Option<&[u8]>, par: &Parallelism) -> Vec<Pixel> {
-    const CHUNK: usize = 16384;
-    let mut out = vec![Pixel::default(); depth.len()];
-    par.for_each_chunk_mut(&mut out, CHUNK, |t, chunk| {
-        let base = t * CHUNK;
-        for (k, p) in chunk.iter_mut().enumerate() {
-            let i = base + k;
-            p.depth = depth[i];
-            if let Some(c) = colour {
-                p.colour = [c[3 * i], c[3 * i + 1], c[3 * i + 2]];
-            }
-        }
-    });
-    out
 }
 
 /// Constants of one frame's voxel update.
@@ -622,10 +618,10 @@ pub fn integrate(
     let trunc = config.truncation();
     let tf = WorldToCamera::of_pose(&frame.pose);
     let rays = RayTables::new(&frame.projection);
-    let depth = usable_depth(frame, options, parallelism);
+    let pixels = usable_pixels(frame, options, parallelism);
     let (keys, valid_pixels) = band_keys(
         &frame.projection,
-        &depth,
+        &pixels,
         &tf,
         &rays,
         trunc,
@@ -641,7 +637,7 @@ pub fn integrate(
     }
     let mut carved_blocks = 0;
     if options.carve_free_space {
-        let tiles = DepthTiles::new(&frame.projection, &depth);
+        let tiles = DepthTiles::new(&frame.projection, &pixels);
         for (i, key) in volume.keys().iter().enumerate() {
             if !selected[i]
                 && block_may_be_seen(
@@ -658,7 +654,6 @@ pub fn integrate(
             }
         }
     }
-    let pixels = pack_pixels(&depth, frame.colour, parallelism);
     let stamp = volume.begin_change();
     let ctx = UpdateContext {
         projection: frame.projection,

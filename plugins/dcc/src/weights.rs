@@ -245,7 +245,8 @@ impl DccWeights {
         &self.tensors
     }
 
-    /// The safetensors bytes (PyTorch state_dict names; metadata says the fov).
+    /// The safetensors bytes (PyTorch state_dict names, `format: pt` metadata), the same for
+    /// equal weights in every run.
     pub fn to_bytes(&self) -> Result<Vec<u8>, safetensors::SafeTensorError> {
         let specs = self.architecture.tensor_specs();
         let raw: Vec<(String, Vec<usize>, Vec<u8>)> = specs
@@ -267,9 +268,10 @@ impl DccWeights {
                 ))
             })
             .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()?;
-        let mut meta = HashMap::new();
-        meta.insert("format".to_string(), "pt".to_string());
-        meta.insert("fov".to_string(), self.architecture.fov.to_string());
+        // One metadata entry: safetensors orders a map's entries by its (randomly seeded)
+        // hash, so a second one would make the bytes of equal weights differ between runs.
+        // The window size is read from the tensor shapes.
+        let meta = HashMap::from([("format".to_string(), "pt".to_string())]);
         safetensors::serialize(views, Some(meta))
     }
 
@@ -308,6 +310,13 @@ mod tests {
         assert_eq!(w.tensors(), back.tensors());
         assert_eq!(DccWeights::random(fov(5), 3).tensors(), w.tensors());
         assert_ne!(DccWeights::random(fov(5), 4).tensors(), w.tensors());
+    }
+
+    #[test]
+    fn equal_weights_give_equal_bytes() {
+        let w = DccWeights::random(fov(3), 1);
+        let first = w.to_bytes().unwrap();
+        assert!((0..16).all(|_| w.to_bytes().unwrap() == first));
     }
 
     #[test]

@@ -7,6 +7,10 @@
 //! IJCAI 2023, §5), which lets two agents meeting head-on in a corridor back out to a branch
 //! and pass, and fixed moves for some agents (LaCAM's low-level constraints).
 //!
+//! An agent ranks its candidate cells by distance to its goal (PIBT as published) or by a
+//! ranking the caller gives per agent ([`Ranking::Given`]: CS-PIBT, where a learnt policy's
+//! action preferences become the candidate order; Veerapaneni et al., ICAPS 2024).
+//!
 //! The result never has a vertex conflict or a swap conflict, so the engine's step rules never
 //! revert it.
 
@@ -56,6 +60,23 @@ pub struct PlanningProblem<'a> {
     pub goals: &'a [u32],
 }
 
+/// One agent's candidate cells, best first: its own cell and free neighbours (cell indices of
+/// the [`GridGraph`]), [`NONE`] after the last.
+pub type CellRanking = [u32; 5];
+
+/// How agents order their candidate cells.
+#[derive(Clone, Copy, Debug, Default)]
+pub enum Ranking<'a> {
+    /// By distance to the goal, then cells nobody stands on, then a seeded tie-break (PIBT).
+    #[default]
+    Distance,
+    /// In the order given per agent (`rankings[agent]`), e.g. a learnt policy's action
+    /// preferences (CS-PIBT). Each ranking must hold only the agent's cell and its free
+    /// neighbours, each at most once; cells left out are never taken (the agent's own cell
+    /// always stays available as the last resort, as in PIBT).
+    Given(&'a [CellRanking]),
+}
+
 /// Reusable buffers of PIBT: per-cell occupancy now and next, per-agent next cell.
 #[derive(Clone, Debug, Default)]
 pub struct ConfigGenerator {
@@ -103,6 +124,30 @@ impl ConfigGenerator {
         ties: &mut T,
         out: &mut [u32],
     ) -> bool {
+        self.generate_ranked(
+            problem,
+            from,
+            order,
+            constraints,
+            Ranking::Distance,
+            ties,
+            out,
+        )
+    }
+
+    /// [`generate`](Self::generate) with the candidate order of `ranking` (the tie-break
+    /// source is only drawn from for [`Ranking::Distance`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn generate_ranked<T: TieBreak>(
+        &mut self,
+        problem: &PlanningProblem<'_>,
+        from: &[u32],
+        order: &[u32],
+        constraints: &[(u32, u32)],
+        ranking: Ranking<'_>,
+        ties: &mut T,
+        out: &mut [u32],
+    ) -> bool {
         let n = from.len();
         let cells = problem.graph.cells();
         if self.occupied_now.len() != cells {
@@ -118,6 +163,7 @@ impl ConfigGenerator {
         let mut run = Run {
             problem,
             from,
+            ranking,
             generator: self,
             ties,
         };
@@ -140,6 +186,7 @@ impl ConfigGenerator {
 struct Run<'g, 'p, T> {
     problem: &'p PlanningProblem<'p>,
     from: &'p [u32],
+    ranking: Ranking<'p>,
     generator: &'g mut ConfigGenerator,
     ties: &'g mut T,
 }
@@ -171,8 +218,13 @@ impl<T: TieBreak> Run<'_, '_, T> {
     }
 
     /// The candidates of agent `i`: neighbours and stay, by distance to the goal, then cells
-    /// nobody stands on, then random.
+    /// nobody stands on, then random; or in the given ranking.
     fn candidates(&mut self, i: u32) -> Candidates {
+        if let Ranking::Given(rankings) = self.ranking {
+            let cells = rankings[i as usize];
+            let len = cells.iter().position(|&u| u == NONE).unwrap_or(5);
+            return Candidates { cells, len };
+        }
         let v = self.from[i as usize];
         let graph = self.problem.graph;
         let dist = self.problem.distances[i as usize];

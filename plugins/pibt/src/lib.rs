@@ -5,18 +5,26 @@
 //! the corridor swap technique of LaCAM* (IJCAI 2023).
 //!
 //! The core is reusable: [`ConfigGenerator`] makes one configuration from another under
-//! optional fixed moves (LaCAM's configuration generator), [`PibtStepper`] runs it online.
+//! optional fixed moves (LaCAM's configuration generator), with candidates ranked by distance
+//! or given per agent; [`PibtStepper`] runs it online; [`CollisionShield`] is CS-PIBT
+//! (ICAPS 2024), which turns a learnt policy's action scores into a conflict-free joint action.
 
 pub mod generator;
 pub mod graph;
+pub mod shield;
 pub mod stepper;
 
 use bevy_ecs::prelude::*;
 use panofleet_engine::prelude::*;
 use serde::Deserialize;
 
-pub use generator::{AgentStreams, ConfigGenerator, PlanningProblem, SharedStream, TieBreak};
+pub use generator::{
+    AgentStreams, CellRanking, ConfigGenerator, PlanningProblem, Ranking, SharedStream, TieBreak,
+};
 pub use graph::{GridGraph, NONE};
+pub use shield::{
+    ActionOrdering, CollisionShield, ShieldConfig, ShieldCounts, ShieldPriorities, order_actions,
+};
 pub use stepper::{PibtStepper, advance_order};
 
 /// Settings as written in a scene: `policy: Pibt()` or `Pibt(swap: true)`.

@@ -32,6 +32,8 @@ const CSV_COLUMNS: &[&str] = &[
     "normalized_success_rate",
     "validated",
     "validation_failures",
+    "shield_override_rate",
+    "mean_shield_time_us",
 ];
 
 fn csv_field(s: &str) -> String {
@@ -74,6 +76,8 @@ pub fn summary_csv(rows: &[GroupSummary]) -> String {
             r.normalized_success_rate.to_string(),
             r.validated.to_string(),
             r.validation_failures.to_string(),
+            opt(r.shield_override_rate),
+            r.mean_shield_time_us.to_string(),
         ];
         out.push_str(&cells.join(","));
         out.push('\n');
@@ -101,20 +105,22 @@ pub fn summary_markdown(rows: &[GroupSummary], heading: &str) -> String {
          limit when unsolved); SoC/LB and makespan over solved episodes; comms = request-reply \
          pairs per episode; step time = policy time per tick; t̄ = step time / fastest step \
          time of the same policy at the same map and agent count (across FOVs, as in the \
-         thesis's FOV study); r' = r / t̄ (thesis eq. 2.6).\n\n",
+         thesis's FOV study); r' = r / t̄ (thesis eq. 2.6); overrides = share of agent \
+         decisions a collision shield (`Dcc(shield: Pibt)`) changed from the network's first \
+         choice, shield = its part of the step time.\n\n",
     );
     let mut maps: Vec<&str> = rows.iter().map(|r| r.map.as_str()).collect();
     maps.dedup();
     for map in maps {
         let _ = writeln!(out, "## {}\n", md_escape(map));
-        out.push_str("| policy | FOV | agents | episodes | solved | success | steps | SoC/LB | makespan | comms | collisions | step time (µs) | t̄ | r' | rejected |\n");
+        out.push_str("| policy | FOV | agents | episodes | solved | success | steps | SoC/LB | makespan | comms | collisions | step time (µs) | t̄ | r' | overrides | shield (µs) | rejected |\n");
         out.push_str(
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         );
         for r in rows.iter().filter(|r| r.map == map) {
             let _ = writeln!(
                 out,
-                "| {} | {} | {} | {} | {:.1}% | {:.1}% | {:.1} | {} | {} | {:.1} | {:.2} | {:.1} | {:.2} | {:.3} | {} |",
+                "| {} | {} | {} | {} | {:.1}% | {:.1}% | {:.1} | {} | {} | {:.1} | {:.2} | {:.1} | {:.2} | {:.3} | {} | {} | {} |",
                 md_escape(&r.policy),
                 r.fov,
                 r.agents,
@@ -129,6 +135,10 @@ pub fn summary_markdown(rows: &[GroupSummary], heading: &str) -> String {
                 r.mean_step_time_us,
                 r.step_time_ratio,
                 r.normalized_success_rate,
+                r.shield_override_rate
+                    .map_or("–".into(), |v| format!("{:.1}%", v * 100.0)),
+                r.shield_override_rate
+                    .map_or("–".into(), |_| format!("{:.1}", r.mean_shield_time_us)),
                 if r.validated == 0 {
                     "–".to_string()
                 } else {

@@ -294,11 +294,96 @@ impl PolicySpec {
     pub fn settings<'a, T: Deserialize<'a>>(&'a self) -> Result<T, ron::error::SpannedError> {
         ron::from_str(&self.ron)
     }
+
+    /// [`settings`](Self::settings) where the nested values named in `bare` may be written
+    /// without brackets: `Dcc(shield: Pibt)` reads as `Dcc(shield: Pibt())` (a RON struct
+    /// needs its brackets). Names inside string literals are left alone.
+    pub fn settings_with_bare<T: serde::de::DeserializeOwned>(
+        &self,
+        bare: &[&str],
+    ) -> Result<T, ron::error::SpannedError> {
+        ron::Options::default()
+            .with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
+            .from_str(&bracket_bare_names(&self.ron, bare))
+    }
+}
+
+/// `text` with `()` after every identifier of `names` that is not followed by `(`, outside
+/// string literals.
+pub fn bracket_bare_names(text: &str, names: &[&str]) -> String {
+    let chars: Vec<char> = text.chars().collect();
+    let mut out = String::with_capacity(text.len() + 8);
+    let mut i = 0;
+    let ident = |c: char| c.is_ascii_alphanumeric() || c == '_';
+    while i < chars.len() {
+        let c = chars[i];
+        if c == '"' {
+            // Copy the string literal, escapes included.
+            out.push(c);
+            i += 1;
+            while i < chars.len() {
+                out.push(chars[i]);
+                if chars[i] == '\\' && i + 1 < chars.len() {
+                    out.push(chars[i + 1]);
+                    i += 2;
+                    continue;
+                }
+                i += 1;
+                if chars[i - 1] == '"' {
+                    break;
+                }
+            }
+            continue;
+        }
+        if ident(c) && (i == 0 || !ident(chars[i - 1])) {
+            let start = i;
+            while i < chars.len() && ident(chars[i]) {
+                i += 1;
+            }
+            let word: String = chars[start..i].iter().collect();
+            out.push_str(&word);
+            let next = chars[i..].iter().find(|c| !c.is_whitespace());
+            // The outermost value (the policy itself) keeps its own form.
+            if start > 0 && names.contains(&word.as_str()) && next != Some(&'(') {
+                out.push_str("()");
+            }
+            continue;
+        }
+        out.push(c);
+        i += 1;
+    }
+    out
 }
 
 impl<'de> Deserialize<'de> for PolicySpec {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let raw: Box<ron::value::RawValue> = Deserialize::deserialize(d)?;
         PolicySpec::parse(raw.get_ron()).map_err(serde::de::Error::custom)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::bracket_bare_names;
+
+    #[test]
+    fn bare_nested_names_get_brackets_outside_strings_only() {
+        let names = ["Pibt", "Dcc"];
+        assert_eq!(
+            bracket_bare_names("Dcc(shield: Pibt)", &names),
+            "Dcc(shield: Pibt())"
+        );
+        assert_eq!(
+            bracket_bare_names("Lacam(guide: Dcc, swap: true)", &names),
+            "Lacam(guide: Dcc(), swap: true)"
+        );
+        assert_eq!(
+            bracket_bare_names("Dcc(shield: Pibt (swap: true))", &names),
+            "Dcc(shield: Pibt (swap: true))"
+        );
+        assert_eq!(
+            bracket_bare_names(r#"Dcc(weights: "Pibt \"Dcc\".st", shield: PibtX)"#, &names),
+            r#"Dcc(weights: "Pibt \"Dcc\".st", shield: PibtX)"#
+        );
     }
 }

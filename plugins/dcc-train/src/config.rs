@@ -117,10 +117,39 @@ pub struct ImitationConfig {
     pub max_size: u32,
     /// LaCAM's search iterations per instance.
     pub lacam_iterations: u64,
-    /// DAgger share of each round's episodes: the greedy network plays them and LaCAM,
-    /// planning again every tick from where the agents stand, labels every agent's action
-    /// (the rest are LaCAM's own episodes); 0 = pure behaviour cloning.
+    /// DAgger share of each round's episodes: the greedy network plays them and the expert,
+    /// deciding again every tick from where the agents stand, labels every agent's action
+    /// (the rest are the expert's own episodes); 0 = pure behaviour cloning.
     pub dagger: f64,
+    /// Whose actions are the labels (default `Lacam`; also the DQN stage's demonstrations).
+    pub expert: ExpertConfig,
+}
+
+/// The imitation expert, as a config writes it: `expert: Lacam` or `expert: Pibt(swap: true)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ExpertConfig {
+    /// LaCAM's first solution with `lacam_iterations` (planned again whenever the agents left
+    /// it: every tick of a DAgger episode).
+    #[default]
+    Lacam,
+    /// PIBT's joint action of each tick, from the current configuration (a reactive expert).
+    Pibt {
+        /// LaCAM*'s corridor swap technique, as `Pibt(swap: true)`.
+        #[serde(default)]
+        swap: bool,
+    },
+}
+
+impl ImitationConfig {
+    /// The expert these settings name.
+    pub fn expert(&self) -> crate::episodes::Expert {
+        match self.expert {
+            ExpertConfig::Lacam => crate::episodes::Expert::Lacam {
+                iterations: self.lacam_iterations,
+            },
+            ExpertConfig::Pibt { swap } => crate::episodes::Expert::Pibt { swap },
+        }
+    }
 }
 
 /// The DQN stage.
@@ -226,6 +255,7 @@ impl Default for ImitationConfig {
             max_size: 40,
             lacam_iterations: 20_000,
             dagger: 0.0,
+            expert: ExpertConfig::Lacam,
         }
     }
 }
@@ -540,6 +570,25 @@ mod tests {
         let c = TrainConfig::default();
         let back = TrainConfig::from_ron(&c.to_ron(), Path::new("x.ron")).unwrap();
         assert_eq!(c, back);
+    }
+
+    #[test]
+    fn the_imitation_expert_is_lacam_unless_pibt_is_named() {
+        use crate::episodes::Expert;
+        let c = TrainConfig::from_ron("(imitation: (lacam_iterations: 500))", Path::new("c.ron"))
+            .unwrap();
+        assert_eq!(c.imitation.expert(), Expert::Lacam { iterations: 500 });
+        let c = TrainConfig::from_ron(
+            "(imitation: (expert: Pibt(swap: true), dagger: 0.5))",
+            Path::new("c.ron"),
+        )
+        .unwrap();
+        assert_eq!(c.imitation.expert(), Expert::Pibt { swap: true });
+        let back = TrainConfig::from_ron(&c.to_ron(), Path::new("x.ron")).unwrap();
+        assert_eq!(back, c);
+        let e =
+            TrainConfig::from_ron("(imitation: (expert: Cbs))", Path::new("c.ron")).unwrap_err();
+        assert!(e.to_string().starts_with("c.ron:1:"), "{e}");
     }
 
     #[test]

@@ -1,9 +1,11 @@
 //! Training episodes through the engine: a curriculum instance in its own ECS world with the
 //! run-time DCC plugin (plugins/dcc: decision causal unit, message rounds, Q-values, ε-greedy
-//! with its seeded streams) and either the network's actions (DQN actors, DAgger) or LaCAM's
-//! plan (imitation data; the network then only supplies the hidden states and communication
-//! masks); after every tick the recorder reads the runtime's state into [`TeamStep`]s of the
-//! chosen agents.
+//! with its seeded streams) and either the network's actions (DQN actors, DAgger) or an
+//! expert's (imitation data; the network then only supplies the hidden states and
+//! communication masks). The expert is LaCAM's whole-instance plan or PIBT's per-tick joint
+//! action (a reactive expert that, like the network, decides from the current configuration);
+//! after every tick the recorder reads the runtime's state into [`TeamStep`]s of the chosen
+//! agents.
 
 use std::sync::Arc;
 
@@ -31,6 +33,65 @@ pub enum EpisodeError {
     Build(String),
 }
 
+/// The planner whose actions are the imitation labels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Expert {
+    /// LaCAM's first solution for the whole instance (planned again whenever the agents left
+    /// it, so in DAgger episodes every tick).
+    Lacam {
+        /// LaCAM's search iterations per plan.
+        iterations: u64,
+    },
+    /// PIBT's joint action of the tick (Okumura et al., AIJ 2022), from the current
+    /// configuration and its priorities: a reactive expert, local in time as the network is.
+    Pibt {
+        /// LaCAM*'s corridor swap technique (`Pibt(swap: true)`).
+        swap: bool,
+    },
+}
+
+impl Expert {
+    /// Adds the expert's Decide system to `sim` (it writes [`Actions`]).
+    fn build(self, sim: &mut SimBuilder) -> Result<(), SimError> {
+        match self {
+            // First solutions, no refinement.
+            Expert::Lacam { iterations } => panofleet_lacam::LacamPlugin {
+                settings: panofleet_lacam::LacamSettings {
+                    refine: false,
+                    iterations,
+                    lns_iterations: 0,
+                    ..Default::default()
+                },
+                guide: None,
+            }
+            .build(sim),
+            Expert::Pibt { swap } => panofleet_pibt::PibtPlugin {
+                settings: panofleet_pibt::PibtSettings { swap },
+            }
+            .build(sim),
+        }
+    }
+
+    /// Adds `system` to Decide after the expert's system and before the network acts.
+    fn after_expert<M>(
+        self,
+        sim: &mut SimBuilder,
+        system: impl IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M>,
+    ) {
+        let system = system.before(DccSystems::Act);
+        match self {
+            Expert::Lacam { .. } => sim.add_systems(
+                SimSystems::Decide,
+                system.after(panofleet_lacam::follow_lacam_plan),
+            ),
+            Expert::Pibt { .. } => sim.add_systems(
+                SimSystems::Decide,
+                system.after(panofleet_pibt::choose_pibt_actions),
+            ),
+        };
+    }
+}
+
 /// Who chooses the actions.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Driver {
@@ -39,29 +100,17 @@ pub enum Driver {
         /// Exploration probability.
         epsilon: f32,
     },
-    /// LaCAM plans the instance; the network runs alongside for hidden states and masks.
+    /// The expert plays the episode; the network runs alongside for hidden states and masks.
     Expert {
-        /// LaCAM's search iterations.
-        iterations: u64,
+        /// Who plays.
+        expert: Expert,
     },
-    /// DAgger (Ross et al. 2011): the greedy network plays, and every tick LaCAM plans again
-    /// from where the agents stand; its next step is each agent's expert label.
+    /// DAgger (Ross et al. 2011): the greedy network plays, and every tick the expert decides
+    /// from where the agents stand; its action is each agent's label.
     Dagger {
-        /// LaCAM's search iterations per plan.
-        iterations: u64,
+        /// Who labels.
+        expert: Expert,
     },
-}
-
-/// LaCAM for expert plans and labels: first solutions, no refinement.
-fn lacam(iterations: u64) -> panofleet_lacam::LacamPlugin {
-    panofleet_lacam::LacamPlugin {
-        settings: panofleet_lacam::LacamSettings {
-            refine: false,
-            iterations,
-            lns_iterations: 0,
-            ..Default::default()
-        },
-    }
 }
 
 /// Which agents' views are recorded.
@@ -131,9 +180,9 @@ pub fn draw_episode(
 #[derive(Resource, Default)]
 pub struct ExpertLabels(pub Vec<Action>);
 
-/// The network in a training world, and whoever decides there: the network (ε-greedy), LaCAM
-/// (the network then only supplies hidden states and masks), or the network with LaCAM's
-/// labels (DAgger). The network is the run-time [`DccPlugin`] itself, so training plays
+/// The network in a training world, and whoever decides there: the network (ε-greedy), an
+/// [`Expert`] (the network then only supplies hidden states and masks), or the network with
+/// the expert's labels (DAgger). The network is the run-time [`DccPlugin`] itself, so training plays
 /// exactly the tick a scene with `Dcc(...)` plays; [`play_episode`] reads its
 /// [`DccRuntime`] after every tick.
 pub struct RecorderPlugin {
@@ -148,6 +197,7 @@ impl RecorderPlugin {
             scope: CommunicationScope::Causal,
             epsilon,
             role,
+            shield: None,
         }
     }
 }
@@ -157,21 +207,17 @@ impl Plugin for RecorderPlugin {
         sim.insert_resource(ExpertLabels::default());
         match self.driver {
             Driver::Network { epsilon } => self.dcc(DccRole::Acts, epsilon).build(sim),
-            Driver::Expert { iterations } => {
-                lacam(iterations).build(sim)?;
+            Driver::Expert { expert } => {
+                expert.build(sim)?;
                 self.dcc(DccRole::Observes, 0.0).build(sim)
             }
-            Driver::Dagger { iterations } => {
-                // LaCAM writes its step first (replanning whenever the agents left its plan),
-                // the labels are kept, then the network's choice overwrites the actions.
-                lacam(iterations).build(sim)?;
+            Driver::Dagger { expert } => {
+                // The expert writes its action first (LaCAM replanning whenever the agents
+                // left its plan, PIBT from the current configuration), the labels are kept,
+                // then the network's choice overwrites the actions.
+                expert.build(sim)?;
                 self.dcc(DccRole::Acts, 0.0).build(sim)?;
-                sim.add_systems(
-                    SimSystems::Decide,
-                    keep_expert_labels
-                        .after(panofleet_lacam::follow_lacam_plan)
-                        .before(DccSystems::Act),
-                );
+                expert.after_expert(sim, keep_expert_labels);
                 Ok(())
             }
         }
@@ -182,7 +228,7 @@ impl Plugin for RecorderPlugin {
     }
 }
 
-/// Decide (DAgger): LaCAM's actions of the tick become the expert labels.
+/// Decide (DAgger): the expert's actions of the tick become the labels.
 pub fn keep_expert_labels(actions: Res<Actions>, mut labels: ResMut<ExpertLabels>) {
     labels.0.clear();
     labels.0.extend_from_slice(&actions.0);
@@ -200,7 +246,7 @@ impl PolicyFactory for TrainingPolicy {
     }
 
     fn summary(&self) -> &'static str {
-        "the DCC network being trained; it, LaCAM or both (DAgger) decide"
+        "the DCC network being trained; it, an expert (LaCAM or PIBT) or both (DAgger) decide"
     }
 
     fn needs_observations(&self) -> bool {
@@ -317,7 +363,9 @@ mod tests {
         let ep = play_episode(
             &network(3),
             &spec,
-            Driver::Expert { iterations: 10_000 },
+            Driver::Expert {
+                expert: Expert::Lacam { iterations: 10_000 },
+            },
             Recorded::All,
             8,
         )
@@ -447,7 +495,9 @@ mod tests {
         let dagger = play_episode(
             &net,
             &spec,
-            Driver::Dagger { iterations: 10_000 },
+            Driver::Dagger {
+                expert: Expert::Lacam { iterations: 10_000 },
+            },
             Recorded::All,
             8,
         )
@@ -482,7 +532,9 @@ mod tests {
         let expert = play_episode(
             &net,
             &spec,
-            Driver::Expert { iterations: 10_000 },
+            Driver::Expert {
+                expert: Expert::Lacam { iterations: 10_000 },
+            },
             Recorded::All,
             8,
         )
@@ -490,5 +542,64 @@ mod tests {
         for (d, e) in dagger.steps.iter().zip(&expert.steps) {
             assert_eq!(d[0].expert, e[0].action);
         }
+    }
+
+    #[test]
+    fn pibt_labels_dagger_episodes_from_the_current_configuration() {
+        let mut c = Curriculum::new(CurriculumConfig::default());
+        c.open_all(8, 15);
+        let spec = draw_episode(&c, 13, 5, fov(3), 48).unwrap();
+        let net = network(3);
+        let pibt = Expert::Pibt { swap: true };
+        let dagger = play_episode(
+            &net,
+            &spec,
+            Driver::Dagger { expert: pibt },
+            Recorded::All,
+            8,
+        )
+        .unwrap();
+        let greedy = play_episode(
+            &net,
+            &spec,
+            Driver::Network { epsilon: 0.0 },
+            Recorded::All,
+            8,
+        )
+        .unwrap();
+        let taken = |e: &Episode| -> Vec<u8> {
+            e.steps
+                .iter()
+                .flat_map(|s| s.iter().map(|t| t.action))
+                .collect()
+        };
+        assert_eq!(taken(&dagger), taken(&greedy), "the network drives");
+        let disagree = dagger
+            .steps
+            .iter()
+            .flatten()
+            .filter(|t| t.expert != t.action)
+            .count();
+        assert!(disagree > 0, "labels are PIBT's, not the actions taken");
+        // PIBT's own episode: its actions are its labels, and it never collides.
+        let expert = play_episode(
+            &net,
+            &spec,
+            Driver::Expert { expert: pibt },
+            Recorded::All,
+            8,
+        )
+        .unwrap();
+        assert!(expert.steps.iter().flatten().all(|t| t.expert == t.action));
+        for (d, e) in dagger.steps.iter().zip(&expert.steps) {
+            assert_eq!(
+                d[0].expert, e[0].action,
+                "same start, same first joint action"
+            );
+        }
+        assert!(
+            expert.steps.iter().flatten().all(|t| t.reward > -1.0),
+            "no collision penalty in a PIBT episode"
+        );
     }
 }

@@ -11,7 +11,7 @@
 //! | [`network`] | the network, its step buffers, the Q head |
 //! | [`causal`] | the decision causal unit: counterfactual copies, request pairs (eq. 2.1) |
 //! | [`rounds`] | the request and reply attention rounds (eqs. 2.2–2.3) |
-//! | [`policy`] | the `Dcc(...)` scene policy, the plugin, its components and systems |
+//! | [`policy`] | the `Dcc(...)` scene policy (optionally shielded by CS-PIBT: `Dcc(shield: Pibt)`), the plugin, its components and systems |
 
 pub mod architecture;
 pub mod causal;
@@ -24,6 +24,6 @@ pub use architecture::DccArchitecture;
 pub use network::{Counterfactuals, DccBuffers, DccNetwork, StepInput};
 pub use policy::{
     DccPlugin, DccPolicy, DccRole, DccRuntime, DccSettings, DccSystems, HiddenState,
-    default_weights_path,
+    ShieldSettings, default_weights_path, load_network,
 };
 pub use weights::{DccWeights, WeightsError};

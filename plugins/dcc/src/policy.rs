@@ -1,14 +1,19 @@
 //! The `Dcc(...)` scene policy: settings, the plugin, the agents' GRU hidden state component,
 //! and the two systems — Talk runs the decision causal unit and the message rounds, Decide
-//! takes the greedy (or ε-greedy, seeded) action from the Q-values.
+//! takes the greedy (or ε-greedy, seeded) action from the Q-values, or with `shield: Pibt`
+//! hands the Q-values to CS-PIBT (Veerapaneni et al., ICAPS 2024; `panofleet_pibt::shield`),
+//! which turns them into one conflict-free joint action.
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
+use std::time::Instant;
 
 use bevy_ecs::prelude::*;
 use panofleet_engine::prelude::*;
 use panofleet_engine::rng::{StreamRng, stream};
+use panofleet_pibt::{ActionOrdering, CollisionShield, ShieldConfig};
 use panofleet_systems::communication::{CommunicationLog, CommunicationScope};
+use panofleet_systems::metrics::ShieldStats;
 use panofleet_systems::observation::Observations;
 use rand::RngExt;
 use serde::Deserialize;
@@ -18,7 +23,7 @@ use crate::network::{Counterfactuals, DccBuffers, DccNetwork, StepInput};
 use crate::weights::{DccWeights, WeightsError};
 
 /// Settings as written in a scene: `Dcc()`, `Dcc(weights: "w.safetensors", fov: 9)`,
-/// `Dcc(communication: Broadcast)`, `Dcc(epsilon: 0.1)`.
+/// `Dcc(communication: Broadcast)`, `Dcc(epsilon: 0.1)`, `Dcc(shield: Pibt)`.
 #[derive(Deserialize, Debug, Clone, PartialEq, Default)]
 #[serde(rename = "Dcc", deny_unknown_fields)]
 pub struct DccSettings {
@@ -37,6 +42,37 @@ pub struct DccSettings {
     /// training; default 0), drawn from the seeded stream `"dcc.explore"` of each agent.
     #[serde(default)]
     pub epsilon: f32,
+    /// A collision shield between the network and the grid: `shield: Pibt` (CS-PIBT), or with
+    /// options `shield: Pibt(swap: true, ordering: Sampled(temperature: 1.0))`. Default none:
+    /// the network's actions go to the grid rules as they are.
+    #[serde(default, deserialize_with = "present")]
+    pub shield: Option<ShieldSettings>,
+}
+
+/// `shield: Pibt(...)` in `Dcc(...)`: CS-PIBT's options (read with
+/// `PolicySpec::settings_with_bare`, so a bare `Pibt` is `Pibt()`).
+#[derive(Deserialize, Debug, Clone, Copy, PartialEq, Default)]
+#[serde(rename = "Pibt", deny_unknown_fields, default)]
+pub struct ShieldSettings {
+    /// LaCAM*'s corridor swap technique in the shield's PIBT (default false).
+    pub swap: bool,
+    /// How the Q-values become each agent's action order: `Sorted` (default) or
+    /// `Sampled(temperature: t)` (softmax of Q / t, sampled without replacement).
+    pub ordering: ActionOrdering,
+}
+
+impl ShieldSettings {
+    /// The example a refusal shows.
+    pub const EXAMPLE: &'static str =
+        "`shield: Pibt` or `shield: Pibt(swap: true, ordering: Sampled(temperature: 1.0))`";
+
+    /// The shield's configuration.
+    pub fn config(&self) -> ShieldConfig {
+        ShieldConfig {
+            swap: self.swap,
+            ordering: self.ordering,
+        }
+    }
 }
 
 /// A field that is written is `Some` (scenes write `fov: 9`, not `fov: Some(9)`).
@@ -60,8 +96,9 @@ pub fn default_weights_path(fov: Fov) -> PathBuf {
 }
 
 /// Networks already built, by file (path, length, modification time) and fov, so that many
-/// episodes with the same weights load them once.
-fn load_network(path: &Path, fov: Fov) -> Result<Arc<DccNetwork>, WeightsError> {
+/// episodes with the same weights load them once (also for other policies that run the
+/// network, such as `Lacam(guide: Dcc)`).
+pub fn load_network(path: &Path, fov: Fov) -> Result<Arc<DccNetwork>, WeightsError> {
     type Key = (PathBuf, u64, Option<std::time::SystemTime>, Fov);
     type Cache = Mutex<Vec<(Key, Arc<DccNetwork>)>>;
     static CACHE: OnceLock<Cache> = OnceLock::new();
@@ -107,11 +144,11 @@ impl PolicyFactory for DccPolicy {
         spec: &PolicySpec,
         context: &PolicyContext,
     ) -> Result<Box<dyn Plugin>, PolicyRefusal> {
-        let settings: DccSettings = spec.settings().map_err(|e| {
+        let settings: DccSettings = spec.settings_with_bare(&["Pibt"]).map_err(|e| {
             PolicyRefusal::bad_settings(
                 "Dcc",
                 &e,
-                "e.g. `Dcc()`, `Dcc(weights: \"fov9.safetensors\", fov: 9)` or `Dcc(communication: Broadcast)`",
+                "e.g. `Dcc()`, `Dcc(weights: \"fov9.safetensors\", fov: 9)`, `Dcc(communication: Broadcast)` or `Dcc(shield: Pibt)`",
             )
         })?;
         let fov = settings.fov.unwrap_or(context.fov);
@@ -122,6 +159,11 @@ impl PolicyFactory for DccPolicy {
                     "set the scene's `fov: {fov}`, or drop `fov` from Dcc(...) to use the scene's"
                 ),
             ));
+        }
+        if let Some(shield) = &settings.shield {
+            shield.ordering.check().map_err(|(message, fix)| {
+                PolicyRefusal::new(format!("Dcc(shield: Pibt(...)): {message}"), fix)
+            })?;
         }
         if !(0.0..=1.0).contains(&settings.epsilon) {
             return Err(PolicyRefusal::new(
@@ -155,6 +197,7 @@ impl PolicyFactory for DccPolicy {
             scope: settings.communication,
             epsilon: settings.epsilon,
             role: DccRole::Acts,
+            shield: settings.shield.map(|s| s.config()),
         }))
     }
 }
@@ -196,7 +239,7 @@ pub enum DccSystems {
 /// | system | responsibility |
 /// |---|---|
 /// | `run_decision_causal_unit` | encoder + GRU over agents and counterfactual copies, request pairs, message rounds (Talk) |
-/// | `choose_dcc_actions` | Q-values → greedy / ε-greedy action, hidden state back to the agents (Decide, role `Acts`) |
+/// | `choose_dcc_actions` | Q-values → greedy / ε-greedy action (through the CS-PIBT shield when one is set), hidden state back to the agents (Decide, role `Acts`) |
 /// | `observe_dcc_step` | Q-values and hidden state back to the agents, actions left to another policy (Decide, role `Observes`) |
 pub struct DccPlugin {
     /// The network.
@@ -207,6 +250,8 @@ pub struct DccPlugin {
     pub epsilon: f32,
     /// Whether the network's choices are the actions.
     pub role: DccRole,
+    /// CS-PIBT between the network's choices and the grid (role `Acts` only).
+    pub shield: Option<ShieldConfig>,
 }
 
 /// The policy's state between Talk and Decide, and its outputs of the last tick.
@@ -219,6 +264,8 @@ pub struct DccRuntime {
     hidden_in: Vec<f32>,
     last_actions: Vec<Option<Action>>,
     buffers: DccBuffers,
+    shield: Option<CollisionShield>,
+    first_choice: Vec<Action>,
 }
 
 impl DccRuntime {
@@ -262,6 +309,17 @@ impl DccRuntime {
         self.buffers.samples()
     }
 
+    /// The CS-PIBT shield, when the policy has one.
+    pub fn shield(&self) -> Option<&CollisionShield> {
+        self.shield.as_ref()
+    }
+
+    /// Every agent's action before the shield in the last tick (greedy or explored; empty
+    /// without a shield).
+    pub fn first_choice(&self) -> &[Action] {
+        &self.first_choice
+    }
+
     /// Switches how counterfactual copies are encoded (for side-by-side benchmarks; the
     /// results agree up to float rounding).
     pub fn set_counterfactuals(&mut self, mode: Counterfactuals) {
@@ -298,7 +356,15 @@ impl Plugin for DccPlugin {
             hidden_in: Vec::new(),
             last_actions: Vec::new(),
             buffers: DccBuffers::default(),
+            shield: match self.role {
+                DccRole::Acts => self.shield.map(|c| CollisionShield::new(n, seed, c)),
+                DccRole::Observes => None,
+            },
+            first_choice: Vec::new(),
         });
+        if self.shield.is_some() && self.role == DccRole::Acts {
+            sim.insert_resource(ShieldStats::default());
+        }
         sim.add_systems(
             SimSystems::Talk,
             run_decision_causal_unit.in_set(DccSystems::Communicate),
@@ -371,12 +437,25 @@ fn finish_step(rt: &mut DccRuntime, agents: &mut Query<(&AgentId, &mut HiddenSta
     }
 }
 
+/// What the shielded Decide system reads besides the network's outputs.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct ShieldInputs<'w> {
+    index: Res<'w, AgentIndex>,
+    grid: Res<'w, OccupancyGrid>,
+    distances: Res<'w, GoalDistances>,
+    episode: Res<'w, EpisodeState>,
+    stats: Option<ResMut<'w, ShieldStats>>,
+}
+
 /// Decide (role `Acts`): Q-values of the communicated hidden states, the greedy action (or
 /// with probability ε a uniformly random one), and the hidden states back onto the agents.
+/// With a shield, CS-PIBT turns the Q-values into the joint action instead (the greedy or
+/// explored action is the first choice it is compared with), timed into [`ShieldStats`].
 pub fn choose_dcc_actions(
     mut runtime: ResMut<DccRuntime>,
     mut actions: ResMut<Actions>,
     mut agents: Query<(&AgentId, &mut HiddenState)>,
+    inputs: ShieldInputs,
 ) {
     let rt = &mut *runtime;
     finish_step(rt, &mut agents);
@@ -389,6 +468,32 @@ pub fn choose_dcc_actions(
             }
         }
         actions.0[i] = Action::from_index(a).expect("five actions");
+    }
+    let Some(shield) = &mut rt.shield else {
+        return;
+    };
+    let started = Instant::now();
+    if inputs.episode.tick == 0 {
+        shield.reset();
+    }
+    rt.first_choice.clear();
+    rt.first_choice.extend_from_slice(&actions.0);
+    shield.step(
+        &inputs.grid.map,
+        inputs.grid.version,
+        &inputs.index.positions,
+        &inputs.index.goals,
+        &inputs.distances.tables,
+        &rt.buffers.q,
+        &rt.first_choice,
+        &mut actions.0,
+    );
+    if let Some(mut stats) = inputs.stats {
+        let counts = shield.counts();
+        stats.decisions = counts.decisions;
+        stats.overrides = counts.overrides;
+        stats.time += started.elapsed();
+        stats.ticks += 1;
     }
 }
 

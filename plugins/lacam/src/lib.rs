@@ -9,25 +9,64 @@
 //! `time_limit` (seconds) is a wall-clock cap and makes them machine-dependent. Without a
 //! solution within budget the policy falls back to PIBT per tick and says so in
 //! [`LacamReport`]. When the agents are not where the plan says (an obstacle moved, another
-//! system moved an agent) it plans again from where they are.
+//! system moved an agent) or some agent's goal changed (lifelong MAPF: a fleet hands out new
+//! goals between ticks) it plans again from where they are, with the same budget.
 
+pub mod guide;
 pub mod plan;
 pub mod refine;
 pub mod search;
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use bevy_ecs::prelude::*;
+use panofleet_dcc::network::DccNetwork;
 use panofleet_engine::prelude::*;
-use panofleet_pibt::{GridGraph, PibtStepper, PlanningProblem};
+use panofleet_pibt::{ActionOrdering, GridGraph, PibtStepper, PlanningProblem};
+use panofleet_systems::communication::CommunicationLog;
 use serde::{Deserialize, Serialize};
 
+pub use guide::{DccGuide, GuideCounts};
 pub use plan::{Plan, edge_cost};
 pub use refine::{RefineConfig, RefineStats, refine};
-pub use search::{SearchConfig, SearchOutcome, StopReason, solve};
+pub use search::{NodeGuide, SearchConfig, SearchOutcome, StopReason, solve, solve_guided};
+
+/// `guide: Dcc(...)` in `Lacam(...)`: the DCC network steering the configuration generator
+/// (read with `PolicySpec::settings_with_bare`, so a bare `Dcc` is `Dcc()`).
+#[derive(Deserialize, Debug, Clone, PartialEq)]
+#[serde(rename = "Dcc", deny_unknown_fields, default)]
+pub struct GuideSettings {
+    /// Safetensors file (relative to the scene file's folder); default: the shipped
+    /// `plugins/dcc/weights/fov{l}.safetensors` for the scene's fov.
+    #[serde(deserialize_with = "present")]
+    pub weights: Option<String>,
+    /// How Q-values become action orders: `Sorted` (default) or `Sampled(temperature: t)`.
+    pub ordering: ActionOrdering,
+    /// Network queries (guided search nodes) per search (default 1000); later nodes are
+    /// ranked by distance, as in plain LaCAM.
+    pub nodes: u64,
+}
+
+impl Default for GuideSettings {
+    fn default() -> Self {
+        Self {
+            weights: None,
+            ordering: ActionOrdering::Sorted,
+            nodes: 1000,
+        }
+    }
+}
+
+/// A field that is written is `Some` (`weights: "w.safetensors"`, not `Some("…")`).
+fn present<'de, D: serde::Deserializer<'de>, T: Deserialize<'de>>(
+    d: D,
+) -> Result<Option<T>, D::Error> {
+    T::deserialize(d).map(Some)
+}
 
 /// Settings as written in a scene: `policy: Lacam()`, every field optional.
-#[derive(Deserialize, Debug, Clone, Copy, PartialEq)]
+#[derive(Deserialize, Debug, Clone, PartialEq)]
 #[serde(rename = "Lacam", deny_unknown_fields, default)]
 pub struct LacamSettings {
     /// Keep improving the first solution with LaCAM* (default true).
@@ -50,6 +89,10 @@ pub struct LacamSettings {
     pub swap: bool,
     /// Cap on the search's stored configurations, MiB (default 512).
     pub memory_limit_mb: u64,
+    /// The DCC network as the configuration generator's guide (`guide: Dcc`, CS-PIBT inside
+    /// the search; default none: PIBT's distance ranking).
+    #[serde(deserialize_with = "present")]
+    pub guide: Option<GuideSettings>,
 }
 
 impl Default for LacamSettings {
@@ -65,6 +108,7 @@ impl Default for LacamSettings {
             time_limit: None,
             swap: d.swap,
             memory_limit_mb: d.memory_limit >> 20,
+            guide: None,
         }
     }
 }
@@ -116,6 +160,18 @@ impl LacamSettings {
                 "write e.g. `Lacam(memory_limit_mb: 512)`".into(),
             ));
         }
+        if let Some(guide) = &self.guide {
+            guide
+                .ordering
+                .check()
+                .map_err(|(m, f)| (format!("guide: Dcc(...): {m}"), f))?;
+            if guide.nodes == 0 {
+                return Err((
+                    "guide: Dcc(nodes: 0) would never query the network".into(),
+                    "write e.g. `guide: Dcc(nodes: 1000)`, or leave `guide` out".into(),
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -135,21 +191,45 @@ impl PolicyFactory for LacamPolicy {
     fn plugin(
         &self,
         spec: &PolicySpec,
-        _context: &PolicyContext,
+        context: &PolicyContext,
     ) -> Result<Box<dyn Plugin>, PolicyRefusal> {
-        let options = ron::Options::default()
-            .with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
-        let settings: LacamSettings = options.from_str(&spec.ron).map_err(|e| {
+        let settings: LacamSettings = spec.settings_with_bare(&["Dcc"]).map_err(|e| {
             PolicyRefusal::bad_settings(
                 "Lacam",
                 &e,
-                "`Lacam()` or e.g. `Lacam(refine: true, iterations: 200000, refine_iterations: 2000, lns_iterations: 300, lns_group: 8, time_limit: 2.0, swap: true, memory_limit_mb: 512)`",
+                "`Lacam()`, `Lacam(guide: Dcc)` or e.g. `Lacam(refine: true, iterations: 200000, refine_iterations: 2000, lns_iterations: 300, lns_group: 8, time_limit: 2.0, swap: true, memory_limit_mb: 512, guide: Dcc(weights: \"fov9.safetensors\", ordering: Sorted, nodes: 1000))`",
             )
         })?;
         settings
             .check()
             .map_err(|(message, fix)| PolicyRefusal::new(message, fix))?;
-        Ok(Box::new(LacamPlugin { settings }))
+        let guide = match &settings.guide {
+            None => None,
+            Some(g) => {
+                let fov = context.fov;
+                let path = match &g.weights {
+                    Some(w) => context.resolve_path(w),
+                    None => panofleet_dcc::default_weights_path(fov),
+                };
+                if g.weights.is_none() && !path.exists() {
+                    return Err(PolicyRefusal::new(
+                        format!(
+                            "Lacam(guide: Dcc): no DCC weights are shipped for fov {fov} (looked for {})",
+                            path.display()
+                        ),
+                        "set the scene's fov to one with shipped weights (3, 5, 7, 9, 11), or write `guide: Dcc(weights: \"path/to/weights.safetensors\")`",
+                    ));
+                }
+                let network = panofleet_dcc::load_network(&path, fov).map_err(|e| {
+                    PolicyRefusal::new(
+                        format!("Lacam(guide: Dcc): {e}"),
+                        "see docs/dcc.md for the weight format",
+                    )
+                })?;
+                Some(network)
+            }
+        };
+        Ok(Box::new(LacamPlugin { settings, guide }))
     }
 }
 
@@ -161,6 +241,8 @@ impl PolicyFactory for LacamPolicy {
 pub struct LacamPlugin {
     /// Settings.
     pub settings: LacamSettings,
+    /// The network of `guide: Dcc` (loaded by the factory), if any.
+    pub guide: Option<Arc<DccNetwork>>,
 }
 
 /// What the planner did, for metrics and the bench harness.
@@ -174,8 +256,10 @@ pub struct LacamReport {
     pub fallback: bool,
     /// Why the last search stopped.
     pub stop: Option<StopReason>,
-    /// Searches run again because the agents left the plan.
+    /// Searches run again because the agents left the plan or goals changed.
     pub replans: u32,
+    /// Of those, the searches run because some agent's goal changed.
+    pub goal_replans: u32,
     /// High-level iterations of the last search.
     pub iterations: u64,
     /// Iterations until its first solution.
@@ -186,6 +270,10 @@ pub struct LacamReport {
     pub lower_bound: u64,
     /// Sum of costs of the first solution.
     pub first_sum_of_costs: u64,
+    /// Network queries of the guide in all searches (`guide: Dcc`; 0 without one).
+    pub guide_queries: u64,
+    /// Request-reply pairs those queries chose (also added to the [`CommunicationLog`]).
+    pub guide_pairs: u64,
     /// Sum of costs of the plan followed (the best found).
     pub sum_of_costs: u64,
     /// Sum of loss (LaCAM*'s objective) of the first solution.
@@ -209,27 +297,42 @@ pub struct LacamReport {
 pub struct LacamState {
     settings: LacamSettings,
     seed: u64,
+    guide: Option<Arc<DccNetwork>>,
+    boundary: Boundary,
     graph: Option<(u64, GridGraph)>,
     plan: Option<Plan>,
     cursor: usize,
     fallback: Option<PibtStepper>,
     here: Vec<u32>,
     goals: Vec<u32>,
+    /// The goals the plan (or the failed search behind the fallback) was made for.
+    planned_goals: Vec<Cell>,
 }
 
 impl LacamState {
-    /// A state that plans on its first tick.
+    /// A state that plans on its first tick (unguided; see [`LacamState::with_guide`]).
     pub fn new(settings: LacamSettings, seed: u64) -> Self {
         Self {
             settings,
             seed,
+            guide: None,
+            boundary: Boundary::default(),
             graph: None,
             plan: None,
             cursor: 0,
             fallback: None,
             here: Vec::new(),
             goals: Vec::new(),
+            planned_goals: Vec::new(),
         }
+    }
+
+    /// The same with `network` guiding the searches, its observations built with `boundary`
+    /// outside the map (the scene's `observation_boundary`).
+    pub fn with_guide(mut self, network: Arc<DccNetwork>, boundary: Boundary) -> Self {
+        self.guide = Some(network);
+        self.boundary = boundary;
+        self
     }
 
     /// The plan being replayed (cell indices, row-major), if any.
@@ -241,7 +344,12 @@ impl LacamState {
 impl Plugin for LacamPlugin {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
         let seed = sim.scene().seed;
-        sim.insert_resource(LacamState::new(self.settings, seed));
+        let boundary = sim.scene().observation_boundary;
+        let mut state = LacamState::new(self.settings.clone(), seed);
+        if let Some(network) = &self.guide {
+            state = state.with_guide(network.clone(), boundary);
+        }
+        sim.insert_resource(state);
         sim.insert_resource(LacamReport::default());
         sim.add_systems(SimSystems::Decide, follow_lacam_plan);
         Ok(())
@@ -261,9 +369,22 @@ pub fn follow_lacam_plan(
     mut state: ResMut<LacamState>,
     mut report: ResMut<LacamReport>,
     mut actions: ResMut<Actions>,
+    log: Option<ResMut<CommunicationLog>>,
 ) {
     let st = &mut *state;
-    if st.fallback.is_none() && !plan_if_needed(st, &mut report, &index, &grid, &distances) {
+    if st.fallback.is_some() && st.planned_goals != index.goals {
+        // New goals: a search may succeed where the last one did not.
+        st.fallback = None;
+    }
+    let pairs_before = report.guide_pairs;
+    let planned =
+        st.fallback.is_some() || plan_if_needed(st, &mut report, &index, &grid, &distances);
+    if report.guide_pairs > pairs_before
+        && let Some(mut log) = log
+    {
+        log.total_pairs += report.guide_pairs - pairs_before;
+    }
+    if !planned {
         st.fallback = Some(PibtStepper::new(index.len(), st.seed, st.settings.swap));
     }
     if let Some(fallback) = &mut st.fallback {
@@ -285,8 +406,9 @@ pub fn follow_lacam_plan(
     }
 }
 
-/// Makes sure there is a plan that starts where the agents are (planning again when they
-/// left it or the grid changed); false when the search found none.
+/// Makes sure there is a plan that starts where the agents are and ends on their current
+/// goals (planning again when they left it, the grid changed or a goal changed); false when
+/// the search found none.
 fn plan_if_needed(
     st: &mut LacamState,
     report: &mut LacamReport,
@@ -304,16 +426,19 @@ fn plan_if_needed(
         .extend(index.positions.iter().map(|c| graph.index(*c)));
     st.goals.clear();
     st.goals.extend(index.goals.iter().map(|c| graph.index(*c)));
+    let same_goals = st.planned_goals == index.goals;
     let on_plan = st
         .plan
         .as_ref()
         .is_some_and(|p| st.cursor < p.len() && p.config(st.cursor) == st.here.as_slice());
-    if on_plan {
+    if on_plan && same_goals {
         return true;
     }
     if report.planned {
         report.replans += 1;
+        report.goal_replans += !same_goals as u32;
     }
+    st.planned_goals.clone_from(&index.goals);
     let tables: Vec<&[u32]> = distances.tables.iter().map(|t| t.as_slice()).collect();
     let problem = PlanningProblem {
         graph,
@@ -321,7 +446,34 @@ fn plan_if_needed(
         goals: &st.goals,
     };
     let seed = st.seed ^ (report.replans as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    let outcome = solve(&problem, &st.here, &st.settings.search_config(), seed);
+    let outcome = match (&st.guide, &st.settings.guide) {
+        (Some(network), Some(g)) => {
+            let mut guide = DccGuide::new(
+                network,
+                graph,
+                &grid.map,
+                grid.version,
+                st.boundary,
+                &st.goals,
+                &distances.tables,
+                g.ordering,
+                g.nodes,
+                seed,
+            );
+            let outcome = solve_guided(
+                &problem,
+                &st.here,
+                &st.settings.search_config(),
+                seed,
+                Some(&mut guide),
+            );
+            let counts = guide.counts();
+            report.guide_queries += counts.queries;
+            report.guide_pairs += counts.pairs;
+            outcome
+        }
+        _ => solve(&problem, &st.here, &st.settings.search_config(), seed),
+    };
     record(report, &outcome, &problem, &st.here);
     st.cursor = 0;
     st.plan = outcome.best;

@@ -10,6 +10,12 @@
 //! whose g + h cannot beat the best solution are pruned, and the best solution is kept. The
 //! cost is LaCAM*'s sum of loss: each agent pays 1 per step unless it waits on its goal.
 //!
+//! With a [`NodeGuide`] (`Lacam(guide: Dcc)`), every new node up to the guide's budget asks
+//! it for each agent's candidate ranking from that node's configuration (a learnt policy's
+//! action preferences); the generator then runs CS-PIBT (PIBT over those rankings) and the
+//! node's low-level constraints try the constrained agent's cells in the same order. Nodes
+//! past the budget use PIBT's distance ranking, so the search stays complete.
+//!
 //! Data-oriented: configurations and priority orders live in flat arenas (n cells per node),
 //! low-level nodes and graph edges are arena-allocated linked lists, and configurations are
 //! found through a hash table of node ids (no per-node allocation).
@@ -18,7 +24,9 @@ use std::time::{Duration, Instant};
 
 use hashbrown::HashTable;
 use panofleet_engine::rng::{StreamRng, stream};
-use panofleet_pibt::{ConfigGenerator, NONE, PlanningProblem, SharedStream, advance_order};
+use panofleet_pibt::{
+    CellRanking, ConfigGenerator, NONE, PlanningProblem, Ranking, SharedStream, advance_order,
+};
 use rand::RngExt;
 
 use crate::plan::{Plan, edge_cost};
@@ -63,6 +71,31 @@ impl Default for SearchConfig {
     }
 }
 
+/// A source of candidate rankings for new search nodes (a learnt policy steering LaCAM's
+/// configuration generator).
+pub trait NodeGuide {
+    /// Whether the guide still ranks new nodes (its budget is not spent).
+    fn active(&self) -> bool;
+
+    /// Memory the guide keeps for the search, bytes (counted in its memory cap).
+    fn memory_bytes(&self) -> u64 {
+        0
+    }
+
+    /// Fills `out` (one ranking per agent: its cell and free neighbours, best first) for
+    /// the node at `config`, created from node `parent` at `parent_config` (`None` for the
+    /// root); `node` and `parent` are the search's node ids, so that a guide can keep state
+    /// per node (e.g. recurrent hidden states along the search tree). Returns false to leave
+    /// the node unguided.
+    fn rank(
+        &mut self,
+        node: u32,
+        config: &[u32],
+        parent: Option<(u32, &[u32])>,
+        out: &mut [CellRanking],
+    ) -> bool;
+}
+
 /// Why the search stopped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub enum StopReason {
@@ -98,6 +131,8 @@ pub struct SearchOutcome {
     pub nodes: u64,
     /// Low-level (constraint) nodes created.
     pub constraint_nodes: u64,
+    /// High-level nodes the guide ranked (0 without one).
+    pub guided_nodes: u64,
     /// Times the best solution's cost went down during LaCAM* refinement.
     pub improvements: u64,
     /// What the large-neighbourhood-search refinement did (sums of costs before and after).
@@ -162,6 +197,8 @@ struct Nodes {
     queue_head: Vec<u32>,
     queue_tail: Vec<u32>,
     first_edge: Vec<u32>,
+    /// Slot of the node's rankings in `Search::rankings` ([`NONE`]: unguided).
+    ranking_slot: Vec<u32>,
 }
 
 impl Nodes {
@@ -183,7 +220,7 @@ impl Nodes {
 }
 
 /// The search state.
-struct Search<'p> {
+struct Search<'p, 'g> {
     problem: &'p PlanningProblem<'p>,
     config: SearchConfig,
     nodes: Nodes,
@@ -197,6 +234,9 @@ struct Search<'p> {
     ties: SharedStream,
     rng: StreamRng,
     by_tiebreak: Vec<u32>,
+    guide: Option<&'g mut dyn NodeGuide>,
+    /// Rankings of guided nodes, n per slot.
+    rankings: Vec<CellRanking>,
     // Scratch.
     fixed: Vec<(u32, u32)>,
     next_config: Vec<u32>,
@@ -210,6 +250,17 @@ pub fn solve(
     starts: &[u32],
     config: &SearchConfig,
     seed: u64,
+) -> SearchOutcome {
+    solve_guided(problem, starts, config, seed, None)
+}
+
+/// [`solve`] with new nodes ranked by `guide` while it is active.
+pub fn solve_guided(
+    problem: &PlanningProblem<'_>,
+    starts: &[u32],
+    config: &SearchConfig,
+    seed: u64,
+    guide: Option<&mut dyn NodeGuide>,
 ) -> SearchOutcome {
     let clock = Instant::now();
     let n = starts.len();
@@ -245,6 +296,8 @@ pub fn solve(
         ties: SharedStream(stream(seed, "lacam.tiebreak", 0)),
         rng: stream(seed, "lacam.search", 0),
         by_tiebreak,
+        guide,
+        rankings: Vec::new(),
         fixed: Vec::new(),
         next_config: vec![0; n],
         next_order: Vec::with_capacity(n),
@@ -263,11 +316,12 @@ pub fn solve(
     }
     out.nodes = s.nodes.len() as u64;
     out.constraint_nodes = s.constraints.len() as u64;
+    out.guided_nodes = (s.rankings.len() / n.max(1)) as u64;
     out.time = clock.elapsed();
     out
 }
 
-impl Search<'_> {
+impl Search<'_, '_> {
     fn h_value(&self, config: &[u32]) -> u64 {
         config
             .iter()
@@ -305,7 +359,42 @@ impl Search<'_> {
         nodes.first_edge.push(NONE);
         let hashes = &nodes.hash;
         self.table.insert_unique(hash, id, |&k| hashes[k as usize]);
+        let mut slot = NONE;
+        if let Some(guide) = self.guide.as_deref_mut()
+            && guide.active()
+        {
+            let n = self.nodes.agents;
+            let start = self.rankings.len();
+            self.rankings.resize(start + n, [NONE; 5]);
+            let parent_config = (parent != NONE).then(|| {
+                let s = parent as usize * n;
+                (parent, &self.nodes.config[s..s + n])
+            });
+            let s = id as usize * n;
+            if guide.rank(
+                id,
+                &self.nodes.config[s..s + n],
+                parent_config,
+                &mut self.rankings[start..],
+            ) {
+                slot = (start / n.max(1)) as u32;
+            } else {
+                self.rankings.truncate(start);
+            }
+        }
+        self.nodes.ranking_slot.push(slot);
         id
+    }
+
+    /// The rankings of node `id` for the generator.
+    fn ranking(&self, id: u32) -> Ranking<'_> {
+        let slot = self.nodes.ranking_slot[id as usize];
+        if slot == NONE {
+            return Ranking::Distance;
+        }
+        let n = self.nodes.agents;
+        let s = slot as usize * n;
+        Ranking::Given(&self.rankings[s..s + n])
     }
 
     /// Records the edge `from → to` (once); returns its cost.
@@ -399,13 +488,20 @@ impl Search<'_> {
             let who = self.nodes.order(id)[c.depth as usize];
             let v = self.nodes.config(id)[who as usize];
             let mut cells = [NONE; 5];
-            let neighbours = self.problem.graph.neighbours(v);
-            cells[..neighbours.len()].copy_from_slice(neighbours);
-            cells[neighbours.len()] = v;
-            let len = neighbours.len() + 1;
-            for k in (1..len).rev() {
-                let j = self.rng.random_range(0..=k as u32) as usize;
-                cells.swap(k, j);
+            let len;
+            if let Ranking::Given(rankings) = self.ranking(id) {
+                // A guided node tries the constrained agent's cells in its ranking's order.
+                cells = rankings[who as usize];
+                len = cells.iter().position(|&u| u == NONE).unwrap_or(5);
+            } else {
+                let neighbours = self.problem.graph.neighbours(v);
+                cells[..neighbours.len()].copy_from_slice(neighbours);
+                cells[neighbours.len()] = v;
+                len = neighbours.len() + 1;
+                for k in (1..len).rev() {
+                    let j = self.rng.random_range(0..=k as u32) as usize;
+                    cells.swap(k, j);
+                }
             }
             for &cell in &cells[..len] {
                 let child = self.constraints.len() as u32;
@@ -447,6 +543,7 @@ impl Search<'_> {
     fn run(&mut self, starts: &[u32], clock: Instant, out: &mut SearchOutcome) {
         let n = starts.len();
         let bytes_per_node = n as u64 * 8 + 64;
+        let bytes_per_ranking = std::mem::size_of::<CellRanking>() as u64;
         self.next_config.copy_from_slice(starts);
         self.next_order.clear();
         self.next_order.extend_from_slice(&self.by_tiebreak);
@@ -510,11 +607,21 @@ impl Search<'_> {
             }
             self.fixed.reverse();
             let s = top as usize * n;
-            let ok = self.generator.generate(
+            let ranking = {
+                let slot = self.nodes.ranking_slot[top as usize];
+                if slot == NONE {
+                    Ranking::Distance
+                } else {
+                    let r = slot as usize * n;
+                    Ranking::Given(&self.rankings[r..r + n])
+                }
+            };
+            let ok = self.generator.generate_ranked(
                 self.problem,
                 &self.nodes.config[s..s + n],
                 &self.nodes.order[s..s + n],
                 &self.fixed,
+                ranking,
                 &mut self.ties,
                 &mut self.next_config,
             );
@@ -539,6 +646,8 @@ impl Search<'_> {
                 continue;
             }
             let memory = self.nodes.len() as u64 * bytes_per_node
+                + self.rankings.len() as u64 * bytes_per_ranking
+                + self.guide.as_ref().map_or(0, |g| g.memory_bytes())
                 + self.constraints.len() as u64 * std::mem::size_of::<Constraint>() as u64
                 + self.edges.len() as u64 * std::mem::size_of::<Edge>() as u64;
             if memory >= self.config.memory_limit {

@@ -119,6 +119,7 @@ impl EpisodeRecord {
         let strip = |r: &Self| Self {
             summary: EpisodeSummary {
                 step_time_us: 0.0,
+                shield_time_us: 0.0,
                 ..r.summary.clone()
             },
             build_ms: 0.0,
@@ -185,6 +186,12 @@ pub struct GroupSummary {
     pub step_time_ratio: f64,
     /// r' = r / t̄ (thesis eq. 2.6).
     pub normalized_success_rate: f64,
+    /// Share of shielded decisions in which a collision shield changed the policy's first
+    /// choice (`None` when no episode of the row was shielded).
+    pub shield_override_rate: Option<f64>,
+    /// Mean wall time of the shield per tick, microseconds (0 without one; part of
+    /// `mean_step_time_us`).
+    pub mean_shield_time_us: f64,
     /// Episodes checked by the independent validator.
     pub validated: usize,
     /// Episodes the validator rejected.
@@ -259,6 +266,12 @@ pub fn summarize_groups(records: &[EpisodeRecord]) -> Vec<GroupSummary> {
                 mean_step_time_us: m(&|r| r.step_time_us),
                 step_time_ratio: 1.0,
                 normalized_success_rate: 0.0,
+                shield_override_rate: {
+                    let decisions: u64 = eps.iter().map(|r| r.summary.shield_decisions).sum();
+                    let overrides: u64 = eps.iter().map(|r| r.summary.shield_overrides).sum();
+                    (decisions > 0).then(|| overrides as f64 / decisions as f64)
+                },
+                mean_shield_time_us: m(&|r| r.shield_time_us),
                 validated,
                 validation_failures,
             }
@@ -406,6 +419,7 @@ mod tests {
             grid_collisions: 2,
             physical_collisions: 1,
             step_time_us: step_us,
+            ..Default::default()
         };
         EpisodeRecord {
             max_steps: 256,

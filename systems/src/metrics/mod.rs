@@ -22,6 +22,21 @@ use crate::communication::CommunicationLog;
 #[derive(Resource, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct SocLowerBound(pub u64);
 
+/// What a collision shield — a planner between a learnt policy and the grid that turns the
+/// policy's preferences into a conflict-free joint action (CS-PIBT in `Dcc(shield: Pibt)`) —
+/// did in the episode. The policy inserts and writes it; [`summarize`] reads it when present.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct ShieldStats {
+    /// Agent decisions shielded (agents × ticks).
+    pub decisions: u64,
+    /// Decisions in which the joint action differs from the policy's first choice.
+    pub overrides: u64,
+    /// Wall time spent in the shield (ordering + PIBT), in total. Not deterministic.
+    pub time: std::time::Duration,
+    /// Ticks shielded.
+    pub ticks: u64,
+}
+
 /// Metrics and the trajectory log.
 ///
 /// | system | responsibility |
@@ -56,7 +71,7 @@ impl Plugin for MetricsPlugin {
 }
 
 /// The metrics of an episode (so far).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
 pub struct EpisodeSummary {
     /// All agents on their goals at once.
     pub solved: bool,
@@ -83,6 +98,15 @@ pub struct EpisodeSummary {
     pub physical_collisions: u64,
     /// Mean wall time of the policy stages (Talk + Decide) per tick, microseconds.
     pub step_time_us: f64,
+    /// Agent decisions that went through a collision shield ([`ShieldStats`]; 0 without one).
+    #[serde(default)]
+    pub shield_decisions: u64,
+    /// Of those, the decisions the shield changed from the policy's first choice.
+    #[serde(default)]
+    pub shield_overrides: u64,
+    /// Mean wall time of the shield per tick, microseconds (part of `step_time_us`).
+    #[serde(default)]
+    pub shield_time_us: f64,
 }
 
 impl EpisodeSummary {
@@ -120,6 +144,11 @@ pub fn summarize(sim: &mut Sim) -> EpisodeSummary {
         physical += a.stats.physical_collisions as u64;
     }
     let timing = *sim.resource::<PolicyTiming>();
+    let shield = sim
+        .world()
+        .get_resource::<ShieldStats>()
+        .copied()
+        .unwrap_or_default();
     EpisodeSummary {
         solved: ep.solved || (n > 0 && at_goal == n),
         agents: n,
@@ -143,5 +172,12 @@ pub fn summarize(sim: &mut Sim) -> EpisodeSummary {
         grid_collisions,
         physical_collisions: physical,
         step_time_us: timing.mean().as_secs_f64() * 1e6,
+        shield_decisions: shield.decisions,
+        shield_overrides: shield.overrides,
+        shield_time_us: if shield.ticks == 0 {
+            0.0
+        } else {
+            shield.time.as_secs_f64() * 1e6 / shield.ticks as f64
+        },
     }
 }

@@ -159,6 +159,7 @@ fn hand_made(fov: u32, instance: u64, at_goal: usize, step_time_us: f64) -> Epis
         grid_collisions: 0,
         physical_collisions: 0,
         step_time_us,
+        ..Default::default()
     };
     let key = EpisodeKey {
         map: "dcc-80x80".into(),

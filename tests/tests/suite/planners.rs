@@ -464,3 +464,44 @@ fn lacam_settings_errors_name_the_field_and_the_fix() {
     // A wall-clock cap is accepted without `Some(…)`.
     solve_and_check(&inst, "Lacam(time_limit: 5.0)", 64);
 }
+
+/// Lifelong goals: the goal of agent 0 moves after a few ticks (as a fleet manager hands out
+/// the next task); the policy must take it there, without collisions.
+fn follow_a_moved_goal(policy: &str) -> Sim {
+    let rows = ["......", "..@@..", "......", "..@...", "......", "......"];
+    let inst = instance(
+        &rows,
+        &[((0, 0), (5, 5)), ((5, 0), (0, 5)), ((2, 2), (2, 3))],
+    );
+    let mut sim = panofleet::testkit::build(scene(&inst, policy, 64), 1).unwrap();
+    assert_eq!(sim.run(3), 3);
+    let moved = Cell::new(0, 1);
+    let agent = sim.resource::<AgentIndex>().entities[0];
+    sim.world_mut().get_mut::<Goal>(agent).unwrap().0 = moved;
+    sim.run_to_end();
+    let summary = summarize(&mut sim);
+    assert!(summary.solved, "{policy}: not solved after the goal moved");
+    assert_eq!(summary.grid_collisions, 0, "{policy}: a move was reverted");
+    let index = sim.resource::<AgentIndex>();
+    assert_eq!(
+        index.positions[0], moved,
+        "{policy}: agent 0 at its new goal"
+    );
+    assert_eq!(index.goals[0], moved);
+    sim
+}
+
+#[test]
+fn pibt_follows_a_goal_changed_mid_episode() {
+    follow_a_moved_goal("Pibt()");
+    follow_a_moved_goal("Pibt(swap: true)");
+}
+
+#[test]
+fn lacam_replans_from_where_the_agents_stand_when_a_goal_changes() {
+    let sim = follow_a_moved_goal("Lacam()");
+    let report = sim.resource::<LacamReport>();
+    assert_eq!(report.goal_replans, 1, "{report:?}");
+    assert_eq!(report.replans, 1, "only the goal change made it plan again");
+    assert!(report.solved);
+}

@@ -213,14 +213,14 @@ impl Trainer {
         progress.step(
             self.state.step,
             self.total_steps(),
-            &format!("dqn: {count} LaCAM demonstrations"),
+            &format!("dqn: {count} expert demonstrations"),
         );
         let network = self.learner.runtime();
-        let iterations = cfg.imitation.lacam_iterations;
+        let expert = cfg.imitation.expert();
         let played = self.play_all(
             &network,
             &specs,
-            |_| Driver::Expert { iterations },
+            |_| Driver::Expert { expert },
             Recorded::All,
         )?;
         self.state.episodes += played.len() as u64;

@@ -1,5 +1,5 @@
-//! The imitation stage: rounds of LaCAM episodes (and, for the DAgger share, episodes the
-//! greedy network plays with LaCAM relabelling every agent every tick) whose hidden states
+//! The imitation stage: rounds of expert episodes (LaCAM or PIBT; and, for the DAgger share,
+//! episodes the greedy network plays with the expert relabelling every agent every tick) whose hidden states
 //! and communication masks come from the network of the moment, a greedy evaluation, then
 //! learner steps with the DQfD margin loss.
 
@@ -35,19 +35,19 @@ impl Trainer {
         progress.step(
             self.state.step,
             self.total_steps(),
-            &format!("round {round}: LaCAM episodes"),
+            &format!("round {round}: expert episodes"),
         );
         // The last `dagger` share of the round is played by the network with LaCAM's labels.
         let cloned = specs.len() - (im.dagger * specs.len() as f64).round() as usize;
-        let iterations = im.lacam_iterations;
+        let labeller = im.expert();
         let expert = self.play_all(
             &network,
             &specs,
             |i| {
                 if i < cloned {
-                    Driver::Expert { iterations }
+                    Driver::Expert { expert: labeller }
                 } else {
-                    Driver::Dagger { iterations }
+                    Driver::Dagger { expert: labeller }
                 }
             },
             Recorded::All,

@@ -59,18 +59,22 @@ pub struct ShieldSettings {
     /// How the Q-values become each agent's action order: `Sorted` (default) or
     /// `Sampled(temperature: t)` (softmax of Q / t, sampled without replacement).
     pub ordering: ActionOrdering,
+    /// `patience: k`: an agent that has not come closer to its goal for k ticks ranks its
+    /// cells by distance, as PIBT does, until it does (default none: CS-PIBT as published).
+    #[serde(deserialize_with = "present")]
+    pub patience: Option<u32>,
 }
 
 impl ShieldSettings {
     /// The example a refusal shows.
-    pub const EXAMPLE: &'static str =
-        "`shield: Pibt` or `shield: Pibt(swap: true, ordering: Sampled(temperature: 1.0))`";
+    pub const EXAMPLE: &'static str = "`shield: Pibt` or `shield: Pibt(swap: true, ordering: Sampled(temperature: 1.0), patience: 4)`";
 
     /// The shield's configuration.
     pub fn config(&self) -> ShieldConfig {
         ShieldConfig {
             swap: self.swap,
             ordering: self.ordering,
+            patience: self.patience,
         }
     }
 }
@@ -492,6 +496,7 @@ pub fn choose_dcc_actions(
         let counts = shield.counts();
         stats.decisions = counts.decisions;
         stats.overrides = counts.overrides;
+        stats.impatient = counts.impatient;
         stats.time += started.elapsed();
         stats.ticks += 1;
     }

@@ -8,6 +8,13 @@
 //! orders into one joint action without vertex or swap conflicts. Priorities are the paper's:
 //! the normalised distance to the goal at the start, plus one per tick spent off the goal
 //! (reset to 0 on arrival, then lowered by one per tick spent on it).
+//!
+//! One addition, off by default: `patience`. A learnt policy can hold an agent in place (it
+//! prefers to wait, or to step back and forth) where PIBT would have pushed through, and
+//! CS-PIBT only overrides a preference when it collides. With `patience: k`, an agent off its
+//! goal that has not come closer to it than ever before for k ticks ranks its cells as PIBT
+//! does (by distance, free cells first, seeded ties) until it does; then the policy steers it
+//! again.
 
 use std::sync::Arc;
 
@@ -124,6 +131,37 @@ pub fn order_actions(
     order
 }
 
+/// PIBT's own ranking of `v`'s cells: by distance (`dist`), then cells nobody stands on
+/// (`taken`), then a seeded tie-break.
+fn distance_ranking(
+    graph: &GridGraph,
+    v: u32,
+    dist: &[u32],
+    taken: impl Fn(u32) -> bool,
+    rng: &mut StreamRng,
+) -> CellRanking {
+    let mut keyed: Vec<(u64, u32)> = graph
+        .neighbours(v)
+        .iter()
+        .copied()
+        .chain(std::iter::once(v))
+        .map(|u| {
+            let occupied = (u != v && taken(u)) as u64;
+            let tie = rng.random::<u32>() as u64 & 0xfff;
+            (
+                ((dist[u as usize] as u64) << 16) | (occupied << 12) | tie,
+                u,
+            )
+        })
+        .collect();
+    keyed.sort_unstable();
+    let mut ranking = [NONE; 5];
+    for (k, (_, u)) in keyed.into_iter().enumerate() {
+        ranking[k] = u;
+    }
+    ranking
+}
+
 /// CS-PIBT's agent priorities (the paper's `updatePriorities`).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ShieldPriorities {
@@ -178,6 +216,9 @@ pub struct ShieldConfig {
     pub swap: bool,
     /// How action probabilities become orders.
     pub ordering: ActionOrdering,
+    /// Ticks without progress after which an agent ranks its cells by distance (see the
+    /// module header); `None`: always the policy's order (CS-PIBT as published).
+    pub patience: Option<u32>,
 }
 
 /// What the shield did over an episode.
@@ -187,6 +228,8 @@ pub struct ShieldCounts {
     pub decisions: u64,
     /// Decisions in which the joint action differs from the policy's first choice.
     pub overrides: u64,
+    /// Decisions ranked by distance because the agent ran out of patience.
+    pub impatient: u64,
 }
 
 /// CS-PIBT run tick by tick: priorities, sampling streams, the generator's buffers.
@@ -203,8 +246,12 @@ pub struct CollisionShield {
     order: Vec<u32>,
     from: Vec<u32>,
     goals: Vec<u32>,
+    /// Cell → agent standing there now ([`NONE`]: nobody), for the distance ranking.
+    index_of: Vec<u32>,
     rankings: Vec<CellRanking>,
     next: Vec<u32>,
+    /// Per agent: the goal, the smallest distance to it so far, ticks since that went down.
+    progress: Vec<(u32, u32, u32)>,
     counts: ShieldCounts,
 }
 
@@ -224,8 +271,10 @@ impl CollisionShield {
             order: Vec::with_capacity(agents),
             from: Vec::with_capacity(agents),
             goals: Vec::with_capacity(agents),
+            index_of: Vec::new(),
             rankings: Vec::with_capacity(agents),
             next: vec![0; agents],
+            progress: Vec::with_capacity(agents),
             counts: ShieldCounts::default(),
         }
     }
@@ -275,6 +324,13 @@ impl CollisionShield {
         self.from.extend(positions.iter().map(|c| graph.index(*c)));
         self.goals.clear();
         self.goals.extend(goals.iter().map(|c| graph.index(*c)));
+        if self.config.patience.is_some() {
+            self.index_of.clear();
+            self.index_of.resize(graph.cells(), NONE);
+            for (i, &v) in self.from.iter().enumerate() {
+                self.index_of[v as usize] = i as u32;
+            }
+        }
         let (from, goal_cells) = (&self.from, &self.goals);
         match &mut self.priorities {
             None => {
@@ -290,8 +346,28 @@ impl CollisionShield {
             .expect("set above")
             .order_into(&mut self.order);
         self.rankings.clear();
+        self.progress.resize(n, (NONE, u32::MAX, 0));
         for i in 0..n {
             let v = self.from[i];
+            let dist = tables[i].as_slice();
+            let d = dist[v as usize];
+            let (goal, best, stall) = &mut self.progress[i];
+            if *goal != self.goals[i] || d < *best || d == 0 {
+                (*goal, *best, *stall) = (self.goals[i], d, 0);
+            } else {
+                *stall += 1;
+            }
+            if self.config.patience.is_some_and(|k| *stall >= k) {
+                self.rankings.push(distance_ranking(
+                    graph,
+                    v,
+                    dist,
+                    |u| self.index_of[u as usize] != NONE,
+                    &mut self.samplers[i],
+                ));
+                self.counts.impatient += 1;
+                continue;
+            }
             let mut cells = [NONE; 5];
             let mut valid = [false; 5];
             for (a, c) in cells.iter_mut().enumerate() {
@@ -447,8 +523,172 @@ mod tests {
             shield.counts(),
             ShieldCounts {
                 decisions: 2,
-                overrides: 1
+                overrides: 1,
+                impatient: 0,
             }
         );
+    }
+
+    /// Runs `ticks` shielded ticks of `n` agents on `map` with random scores (stream
+    /// `"test.scores"` of `score_seed`) and the grid's step rules; returns the positions after
+    /// every tick. Panics on a vertex or swap conflict, a move into an obstacle or off the map.
+    fn random_episode(
+        map: &GridMap,
+        starts: &[Cell],
+        goals: &[Cell],
+        config: ShieldConfig,
+        seed: u64,
+        score_seed: u64,
+        ticks: usize,
+    ) -> (Vec<Vec<Cell>>, ShieldCounts) {
+        let n = starts.len();
+        let tables: Vec<Arc<DistanceTable>> = goals
+            .iter()
+            .map(|g| Arc::new(DistanceTable::compute(map, *g)))
+            .collect();
+        let mut scores_rng = stream(score_seed, "test.scores", 0);
+        let mut shield = CollisionShield::new(n, seed, config);
+        let mut positions = starts.to_vec();
+        let mut history = Vec::new();
+        let mut actions = vec![Action::Stay; n];
+        for t in 0..ticks {
+            let scores: Vec<f32> = (0..n * 5).map(|_| scores_rng.random::<f32>()).collect();
+            let first: Vec<Action> = (0..n)
+                .map(|i| {
+                    let row = &scores[i * 5..i * 5 + 5];
+                    let best = (0..5).fold(0, |b, a| if row[a] > row[b] { a } else { b });
+                    Action::from_index(best).unwrap()
+                })
+                .collect();
+            shield.step(
+                map,
+                0,
+                &positions,
+                goals,
+                &tables,
+                &scores,
+                &first,
+                &mut actions,
+            );
+            let next: Vec<Cell> = positions
+                .iter()
+                .zip(&actions)
+                .map(|(c, a)| c.step(*a))
+                .collect();
+            for (i, c) in next.iter().enumerate() {
+                assert!(
+                    map.is_free(*c),
+                    "tick {t}: agent {i} left the free cells to {c}"
+                );
+            }
+            for i in 0..n {
+                for j in i + 1..n {
+                    assert_ne!(next[i], next[j], "tick {t}: agents {i}, {j} share a cell");
+                    assert!(
+                        !(next[i] == positions[j] && next[j] == positions[i]),
+                        "tick {t}: agents {i}, {j} swap"
+                    );
+                }
+            }
+            positions = next;
+            history.push(positions.clone());
+        }
+        (history, shield.counts())
+    }
+
+    fn crowded_instance(seed: u64, agents: usize) -> (GridMap, Vec<Cell>, Vec<Cell>) {
+        let mut rng = stream(seed, "test.instance", 0);
+        let (map, p) =
+            panofleet_engine::map::generate_instance(12, 12, 0.25, agents, &mut rng).unwrap();
+        (map, p.starts, p.goals)
+    }
+
+    #[test]
+    fn random_preferences_in_a_crowd_never_collide_and_replay_exactly() {
+        let configs = [
+            ShieldConfig::default(),
+            ShieldConfig {
+                swap: true,
+                ..Default::default()
+            },
+            ShieldConfig {
+                ordering: ActionOrdering::Sampled { temperature: 1.0 },
+                ..Default::default()
+            },
+            ShieldConfig {
+                swap: true,
+                ordering: ActionOrdering::Sampled { temperature: 0.5 },
+                patience: Some(3),
+            },
+        ];
+        for (k, config) in configs.into_iter().enumerate() {
+            for seed in 0..4 {
+                let (map, starts, goals) = crowded_instance(seed, 40);
+                let (a, ca) = random_episode(&map, &starts, &goals, config, seed, seed, 40);
+                let (b, cb) = random_episode(&map, &starts, &goals, config, seed, seed, 40);
+                assert_eq!(a, b, "config {k}, seed {seed}: the same run twice");
+                assert_eq!(ca, cb);
+                assert_eq!(ca.decisions, 40 * 40);
+                assert!(ca.overrides > 0, "config {k}: random first choices collide");
+            }
+        }
+    }
+
+    #[test]
+    fn sampled_orders_come_from_the_shields_seed() {
+        let config = ShieldConfig {
+            ordering: ActionOrdering::Sampled { temperature: 5.0 },
+            ..Default::default()
+        };
+        let (map, starts, goals) = crowded_instance(1, 30);
+        let (a, _) = random_episode(&map, &starts, &goals, config, 1, 9, 30);
+        let (b, _) = random_episode(&map, &starts, &goals, config, 1, 9, 30);
+        let (c, _) = random_episode(&map, &starts, &goals, config, 2, 9, 30);
+        assert_eq!(a, b);
+        assert_ne!(a, c, "another shield seed samples other orders");
+        // Sorted orders do not read the streams: the seed changes nothing.
+        let sorted = ShieldConfig::default();
+        let (d, _) = random_episode(&map, &starts, &goals, sorted, 1, 9, 30);
+        let (e, _) = random_episode(&map, &starts, &goals, sorted, 2, 9, 30);
+        assert_eq!(d, e);
+    }
+
+    #[test]
+    fn an_agent_out_of_patience_is_pushed_towards_its_goal_then_steered_again() {
+        // One agent in a free 1×5 corridor whose policy always prefers to wait.
+        let map = GridMap::new(1, 5);
+        let goals = [Cell::new(0, 4)];
+        let tables = vec![Arc::new(DistanceTable::compute(&map, goals[0]))];
+        let scores = [0.0, 0.0, 0.0, 0.0, 1.0];
+        let first = [Action::Stay];
+        let run = |patience: Option<u32>| {
+            let config = ShieldConfig {
+                patience,
+                ..Default::default()
+            };
+            let mut shield = CollisionShield::new(1, 0, config);
+            let mut at = [Cell::new(0, 0)];
+            let mut taken = Vec::new();
+            for _ in 0..6 {
+                let mut actions = [Action::Stay];
+                shield.step(&map, 0, &at, &goals, &tables, &scores, &first, &mut actions);
+                at[0] = at[0].step(actions[0]);
+                taken.push(actions[0]);
+            }
+            (taken, shield.counts())
+        };
+        let (plain, counts) = run(None);
+        assert_eq!(
+            plain,
+            [Action::Stay; 6],
+            "CS-PIBT as published follows the policy"
+        );
+        assert_eq!((counts.overrides, counts.impatient), (0, 0));
+        // Tick 0 sets the best distance; ticks 1 and 2 make no progress; at tick 2 the agent
+        // has waited 2 ticks and moves; the progress resets its patience.
+        let (patient, counts) = run(Some(2));
+        use Action::{Right, Stay};
+        assert_eq!(patient, [Stay, Stay, Right, Stay, Stay, Right]);
+        assert_eq!((counts.overrides, counts.impatient), (2, 2));
     }
 }

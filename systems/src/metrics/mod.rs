@@ -31,6 +31,9 @@ pub struct ShieldStats {
     pub decisions: u64,
     /// Decisions in which the joint action differs from the policy's first choice.
     pub overrides: u64,
+    /// Decisions the shield ranked by its own heuristic instead of the policy's preferences
+    /// (CS-PIBT's `patience`).
+    pub impatient: u64,
     /// Wall time spent in the shield (ordering + PIBT), in total. Not deterministic.
     pub time: std::time::Duration,
     /// Ticks shielded.
@@ -99,14 +102,28 @@ pub struct EpisodeSummary {
     /// Mean wall time of the policy stages (Talk + Decide) per tick, microseconds.
     pub step_time_us: f64,
     /// Agent decisions that went through a collision shield ([`ShieldStats`]; 0 without one).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub shield_decisions: u64,
     /// Of those, the decisions the shield changed from the policy's first choice.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub shield_overrides: u64,
+    /// Of those, the decisions ranked by the shield's heuristic, not the policy
+    /// ([`ShieldStats::impatient`]).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub shield_impatient: u64,
     /// Mean wall time of the shield per tick, microseconds (part of `step_time_us`).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_zero_f64")]
     pub shield_time_us: f64,
+}
+
+/// Shield fields are left out of records of unshielded policies (their lines read and write
+/// as before the fields existed).
+fn is_zero(v: &u64) -> bool {
+    *v == 0
+}
+
+fn is_zero_f64(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl EpisodeSummary {
@@ -174,6 +191,7 @@ pub fn summarize(sim: &mut Sim) -> EpisodeSummary {
         step_time_us: timing.mean().as_secs_f64() * 1e6,
         shield_decisions: shield.decisions,
         shield_overrides: shield.overrides,
+        shield_impatient: shield.impatient,
         shield_time_us: if shield.ticks == 0 {
             0.0
         } else {

@@ -1,6 +1,8 @@
-//! Bench suites: the DCC test set, MovingAI maps with their scenario files, and freshly
-//! generated random instances (the thesis's test protocol, §2.5.2); each turns the sweep's
-//! flags into a list of instances and loads an instance's map and agents.
+//! Bench suites: the DCC test set, MovingAI maps with their scenario files, freshly
+//! generated random instances (the thesis's test protocol, §2.5.2) and the POGEMA
+//! benchmark's own MAPF instances (Skrynnik et al., "POGEMA: A Benchmark Platform for
+//! Cooperative Multi-Agent Pathfinding", ICLR 2025; 128 steps); each turns the sweep's flags
+//! into a list of instances and loads an instance's map and agents.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -16,6 +18,9 @@ use super::BenchError;
 
 /// The thesis's episode length limit (§2.5.2), ticks.
 pub const THESIS_MAX_STEPS: u32 = 256;
+
+/// POGEMA's MAPF episode length (`max_episode_steps` of its benchmark configs), ticks.
+pub const POGEMA_MAX_STEPS: u32 = 128;
 
 /// Where a sweep's instances come from.
 #[derive(Clone, Debug, PartialEq)]
@@ -43,6 +48,15 @@ pub enum Suite {
         /// Probability that a cell is blocked.
         density: f64,
     },
+    /// The POGEMA benchmark's MAPF sets: `<dir>/<set>/instances/<map>.map` with
+    /// `<map>-random-0.scen` (the first N lines give N agents); instance k = the k-th map of
+    /// the set in name order (its `seed-k`), map label `pogema-<set>`, 128 steps.
+    Pogema {
+        /// The folder holding `random/` and `mazes/`.
+        dir: PathBuf,
+        /// The sets (`random`, `mazes`).
+        sets: Vec<String>,
+    },
 }
 
 impl Suite {
@@ -52,6 +66,7 @@ impl Suite {
             Suite::DccTestSet { .. } => "dcc-testset",
             Suite::MovingAi { .. } => "movingai",
             Suite::Random { .. } => "random",
+            Suite::Pogema { .. } => "pogema",
         }
     }
 
@@ -61,6 +76,7 @@ impl Suite {
             Suite::DccTestSet { .. } => vec![4, 8, 16, 32, 64],
             Suite::MovingAi { .. } => vec![100, 200, 400],
             Suite::Random { .. } => vec![4, 8, 16, 32],
+            Suite::Pogema { .. } => vec![8, 16, 24, 32, 48, 64],
         }
     }
 }
@@ -218,6 +234,7 @@ pub(crate) fn tasks(
     match suite {
         Suite::DccTestSet { dir, sizes } => testset_tasks(dir, sizes, agents, instances),
         Suite::MovingAi { maps, scens } => movingai_tasks(maps, scens, agents, instances),
+        Suite::Pogema { dir, sets } => pogema_tasks(dir, sets, agents, instances),
         Suite::Random { sizes, density } => {
             if !(0.0..1.0).contains(density) {
                 return Err(BenchError::Argument {
@@ -324,6 +341,78 @@ fn testset_tasks(
                 });
             }
         }
+    }
+    Ok(out)
+}
+
+fn pogema_tasks(
+    dir: &Path,
+    sets: &[String],
+    agents: &[usize],
+    instances: Option<&[u64]>,
+) -> Result<Vec<Task>, BenchError> {
+    let mut out = Vec::new();
+    for set in sets {
+        let folder = dir.join(set).join("instances");
+        let mut maps: Vec<PathBuf> = std::fs::read_dir(&folder)
+            .map(|rd| {
+                rd.filter_map(|e| e.ok())
+                    .map(|e| e.path())
+                    .filter(|p| p.extension().is_some_and(|x| x == "map"))
+                    .collect()
+            })
+            .map_err(|_| {
+                data_error(
+                    &folder,
+                    format!("the POGEMA set {set:?} has no instances folder here"),
+                    format!(
+                        "pass --data DIR (the folder holding pogema/) and --sets among: {}",
+                        folder_names(dir).join(", ")
+                    ),
+                )
+            })?;
+        maps.sort();
+        for (k, map_path) in maps.iter().enumerate() {
+            let k = k as u64;
+            if instances.is_some_and(|v| !v.contains(&k)) {
+                continue;
+            }
+            let scen_path = folder.join(format!("{}-random-0.scen", stem(map_path)));
+            let map = Arc::new(read_map(map_path)?);
+            let entries = read_scen(&scen_path)?;
+            let max_agents = agents.iter().copied().max().unwrap_or(0);
+            if entries.len() < max_agents {
+                return Err(data_error(
+                    &scen_path,
+                    format!(
+                        "it lists {} agents, fewer than --agents {max_agents}",
+                        entries.len()
+                    ),
+                    "POGEMA's instances have up to 64 agents",
+                ));
+            }
+            let entries = Arc::new(entries);
+            for &n in agents {
+                out.push(Task {
+                    map: format!("pogema-{set}"),
+                    agents: n,
+                    instance: k,
+                    scenario: Some(stem(map_path)),
+                    default_max_steps: POGEMA_MAX_STEPS,
+                    source: Source::MovingAi {
+                        map: map.clone(),
+                        scen: entries.clone(),
+                    },
+                });
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err(BenchError::Argument {
+            flag: "--instances".into(),
+            message: "no POGEMA map matches the selected instance numbers".into(),
+            fix: "POGEMA instances are the maps' numbers 0..128, e.g. --instances 0..128".into(),
+        });
     }
     Ok(out)
 }

@@ -12,11 +12,11 @@ use crate::bench::{BenchConfig, Suite, spec, suite};
 /// Arguments of `panofleet bench`.
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// Suite: dcc-testset, movingai or random [default: movingai with --map, random with
-    /// --density, else dcc-testset].
+    /// Suite: dcc-testset, movingai, random or pogema [default: movingai with --map, random
+    /// with --density, else dcc-testset].
     #[arg(long)]
     suite: Option<String>,
-    /// Folder holding the suites' data (dcc-testset/, movingai/) [default:
+    /// Folder holding the suites' data (dcc-testset/, movingai/, pogema/) [default:
     /// $PANOFLEET_SHARED/data, else ../shared/data].
     #[arg(long, value_name = "DIR")]
     data: Option<PathBuf>,
@@ -31,7 +31,7 @@ pub struct BenchArgs {
     #[arg(long, default_value = "9")]
     fov: String,
     /// Agent counts, comma-separated [default: 4,8,16,32,64 (dcc-testset), 4,8,16,32
-    /// (random), 100,200,400 (movingai)].
+    /// (random), 100,200,400 (movingai), 8,16,24,32,48,64 (pogema)].
     #[arg(long)]
     agents: Option<String>,
     /// Instances: a count (500 = 0..500), a range (0..100, 1..=12) or a list (0,3,7)
@@ -52,11 +52,14 @@ pub struct BenchArgs {
     /// MovingAI scenario files [default: every <map>-random-<k>.scen beside each map].
     #[arg(long, num_args = 1.., value_name = "SCEN")]
     scen: Vec<String>,
+    /// POGEMA sets, comma-separated: random, mazes [default: random].
+    #[arg(long, value_name = "SETS")]
+    sets: Option<String>,
     /// Root seed: policy tie-breaks and the random suite's instances.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Episode length limit, ticks [default: 256; on MovingAI maps 2 × (height + width) when
-    /// larger].
+    /// larger; 128 on POGEMA's].
     #[arg(long)]
     max_steps: Option<u32>,
     /// Skip the continuous check of robot bodies (physical collisions stay 0).
@@ -101,10 +104,11 @@ pub fn config(args: &BenchArgs) -> Result<BenchConfig, CliError> {
         None if args.density.is_some() => "random".into(),
         None => "dcc-testset".into(),
     };
-    let needs_data = suite_name == "dcc-testset" || suite_name == "movingai";
+    let needs_data =
+        suite_name == "dcc-testset" || suite_name == "movingai" || suite_name == "pogema";
     if needs_data && !data.is_dir() {
         return Err(CliError::Usage(format!(
-            "--data {}: the data folder does not exist; pass --data DIR (the folder holding dcc-testset/ and movingai/) or set PANOFLEET_SHARED",
+            "--data {}: the data folder does not exist; pass --data DIR (the folder holding dcc-testset/, movingai/ and pogema/) or set PANOFLEET_SHARED",
             data.display()
         )));
     }
@@ -117,6 +121,9 @@ pub fn config(args: &BenchArgs) -> Result<BenchConfig, CliError> {
             Ok(())
         }
     };
+    if suite_name != "pogema" {
+        reject("--sets", args.sets.is_some())?;
+    }
     let suite = match suite_name.as_str() {
         "dcc-testset" | "dcc" => {
             reject("--map", !args.map.is_empty())?;
@@ -145,6 +152,19 @@ pub fn config(args: &BenchArgs) -> Result<BenchConfig, CliError> {
                 .collect::<Result<Vec<_>, _>>()?;
             Suite::MovingAi { maps, scens }
         }
+        "pogema" => {
+            reject("--map", !args.map.is_empty())?;
+            reject("--scen", !args.scen.is_empty())?;
+            reject("--sizes", args.sizes.is_some())?;
+            reject("--density", args.density.is_some())?;
+            Suite::Pogema {
+                dir: data.join("pogema"),
+                sets: match &args.sets {
+                    Some(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
+                    None => vec!["random".into()],
+                },
+            }
+        }
         "random" => {
             reject("--map", !args.map.is_empty())?;
             reject("--scen", !args.scen.is_empty())?;
@@ -158,7 +178,7 @@ pub fn config(args: &BenchArgs) -> Result<BenchConfig, CliError> {
         }
         other => {
             return Err(CliError::Usage(format!(
-                "--suite {other}: unknown suite; use dcc-testset, movingai or random"
+                "--suite {other}: unknown suite; use dcc-testset, movingai, random or pogema"
             )));
         }
     };

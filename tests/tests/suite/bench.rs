@@ -349,7 +349,7 @@ fn bad_bench_arguments_get_errors_naming_the_flag_and_the_fix() {
     };
     let e = cli_error(&["bench", "--suite", "mapf-bench", "--out", &out_s]);
     assert!(
-        e.contains("--suite mapf-bench") && e.contains("dcc-testset, movingai or random"),
+        e.contains("--suite mapf-bench") && e.contains("dcc-testset, movingai, random or pogema"),
         "{e}"
     );
     // (extra arguments, what the message must say)
@@ -374,6 +374,7 @@ fn bad_bench_arguments_get_errors_naming_the_flag_and_the_fix() {
         (&["--jobs", "0"], &["--jobs"]),
         (&["--max-steps", "0"], &["--max-steps"]),
         (&["--map", "x.map"], &["--map", "random suite"]),
+        (&["--sets", "mazes"], &["--sets", "random suite"]),
     ];
     for (extra, needles) in cases {
         let e = with(extra);
@@ -457,4 +458,76 @@ fn greedy_on_the_dcc_test_set_passes_the_validator() {
     ]);
     assert!(e.contains("40x40-128a") && e.contains("40x40-16a"), "{e}");
     std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+#[cfg_attr(
+    not(shared_data),
+    ignore = "needs the POGEMA sets of the full reference data (../shared or $PANOFLEET_SHARED when the tests were built)"
+)]
+fn pibt_on_pogemas_random_set_reads_the_first_n_agents_and_128_steps() {
+    let out = scratch("pogema");
+    let out_s = out.to_string_lossy().to_string();
+    let data = panofleet_tests::full_set("data")
+        .to_string_lossy()
+        .to_string();
+    let args = |instances: &str| {
+        vec![
+            "panofleet",
+            "bench",
+            "--suite",
+            "pogema",
+            "--data",
+            &data,
+            "--sets",
+            "random",
+            "--agents",
+            "8,64",
+            "--instances",
+            instances,
+            "--policy",
+            "pibt",
+            "--no-physics",
+            "--quiet",
+            "--no-plots",
+            "--out",
+            &out_s,
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>()
+    };
+    panofleet::cli::run_with_args(args("0..3")).unwrap();
+    let recs = records(&out);
+    assert_eq!(recs.len(), 6);
+    for r in &recs {
+        assert_eq!(r.map, "pogema-random");
+        assert_eq!(r.max_steps, 128);
+        assert_eq!(r.valid, Some(true));
+        assert!(r.summary.steps <= 128);
+        assert!(r.summary.soc_lower_bound > 0);
+    }
+    let names: Vec<_> = recs.iter().filter_map(|r| r.scenario.clone()).collect();
+    assert!(
+        names.contains(&"validation-random-seed-002".to_string()),
+        "{names:?}"
+    );
+    // The 8-agent instance is the first 8 lines of the 64-line scenario: its lower bound is
+    // below the 64-agent one of the same map.
+    for k in 0..3 {
+        let lb = |n| {
+            recs.iter()
+                .find(|r| r.key().instance == k && r.agents() == n)
+                .unwrap()
+                .summary
+                .soc_lower_bound
+        };
+        assert!(lb(8) < lb(64), "map {k}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+    let e = panofleet::cli::run_with_args(args("200..201"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--instances") && e.contains("0..128"), "{e}");
+    let _ = std::fs::remove_dir_all(&out);
 }

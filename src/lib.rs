@@ -18,6 +18,7 @@ pub mod cli;
 pub use panofleet_capture as capture;
 pub use panofleet_dcc as dcc;
 pub use panofleet_engine as engine;
+pub use panofleet_mapping as mapping;
 pub use panofleet_systems as systems;
 pub use panofleet_thetaimu as thetaimu;
 
@@ -79,6 +80,7 @@ pub fn builtin_policies() -> Vec<Box<dyn PolicyFactory>> {
 /// | [`MetricsPlugin`](panofleet_systems::metrics::MetricsPlugin) | lower bound, communication log, trajectory log (Record) |
 /// | [`BuiltinPolicies`] | the policies scenes can name |
 /// | [`CapturePlugin`](panofleet_capture::CapturePlugin) | the scene's 360° and perspective cameras (Sense360) |
+/// | [`MappingPlugin`](panofleet_mapping::MappingPlugin) | the scene's `mapping`: captured frames into TSDF maps (Map) |
 pub struct DefaultPlugins;
 
 impl PluginGroup for DefaultPlugins {
@@ -86,6 +88,7 @@ impl PluginGroup for DefaultPlugins {
         let mut v = panofleet_systems::CorePlugins.plugins();
         v.push(Box::new(BuiltinPolicies));
         v.push(Box::new(panofleet_capture::CapturePlugin));
+        v.push(Box::new(panofleet_mapping::MappingPlugin));
         v
     }
 }

@@ -287,6 +287,50 @@ impl CameraPlacement {
     }
 }
 
+/// Which way a camera carried round an [`OrbitPath`] looks.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize)]
+pub enum OrbitFacing {
+    /// Along the direction of travel (a person walking with the camera held in front).
+    #[default]
+    Forward,
+    /// Away from the circle's centre.
+    Outward,
+    /// Towards the circle's centre.
+    Inward,
+}
+
+/// A camera carried counter-clockwise round a circle at constant speed, one loop per
+/// `period_seconds` of simulated time (a camera operator walking a loop, thesis §3.4).
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct OrbitPath {
+    /// Centre of the circle (x, y), metres.
+    pub center: glam::DVec2,
+    /// Radius, metres.
+    pub radius: f64,
+    /// Time of one loop, seconds.
+    pub period_seconds: f64,
+    /// Angle of the start position from +x, counter-clockwise, radians.
+    pub start: f64,
+    /// Which way it looks.
+    pub facing: OrbitFacing,
+}
+
+impl OrbitPath {
+    /// The carrier's planar position (metres) and heading (radians) at simulated time
+    /// `seconds`.
+    pub fn carrier_at(&self, seconds: f64) -> (glam::DVec2, f64) {
+        let a = self.start + std::f64::consts::TAU * seconds / self.period_seconds;
+        let (s, c) = a.sin_cos();
+        let position = self.center + glam::DVec2::new(c, s) * self.radius;
+        let heading = match self.facing {
+            OrbitFacing::Forward => a + std::f64::consts::FRAC_PI_2,
+            OrbitFacing::Outward => a,
+            OrbitFacing::Inward => a + std::f64::consts::PI,
+        };
+        (position, heading)
+    }
+}
+
 /// Everything a camera entity starts with, resolved from a scene's
 /// [`CameraSpec`](crate::scene::CameraSpec).
 #[derive(Clone, Debug)]
@@ -299,6 +343,8 @@ pub struct CameraSetup {
     pub agent: Option<u32>,
     /// The stand's pose (stands only).
     pub stand: Option<Pose>,
+    /// The circle it is carried round (orbits only).
+    pub orbit: Option<OrbitPath>,
     /// Mount offset and yaw.
     pub mount: MountPose,
     /// 360° camera settings (exclusive with `perspective`).
@@ -326,6 +372,9 @@ impl CameraSetup {
         }
         if let Some(p) = self.stand {
             e.insert(p);
+        }
+        if let Some(o) = self.orbit {
+            e.insert(o);
         }
         if let Some(c) = &self.erp {
             e.insert(c.clone());

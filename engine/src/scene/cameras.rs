@@ -8,8 +8,8 @@ use serde::Deserialize;
 
 use super::{Scene, SceneError};
 use crate::camera::{
-    Camera360, CameraId, CameraName, CameraOperator, CameraSetup, CaptureSchedule,
-    PerspectiveCamera, ViewSpec,
+    Camera360, CameraId, CameraName, CameraOperator, CameraSetup, CaptureSchedule, OrbitFacing,
+    OrbitPath, PerspectiveCamera, ViewSpec,
 };
 use crate::components::{MountPose, Pose};
 use crate::grid::GridMap;
@@ -101,6 +101,24 @@ pub enum CameraMount {
         /// Heading, degrees.
         #[serde(default)]
         heading_deg: f32,
+    },
+    /// Carried counter-clockwise round a circle at constant speed (a camera operator walking a
+    /// loop, thesis §3.4).
+    Orbit {
+        /// Centre x, metres.
+        x: f64,
+        /// Centre y, metres.
+        y: f64,
+        /// Radius, metres.
+        radius: f64,
+        /// Time of one loop, seconds of simulated time.
+        period_s: f64,
+        /// Where the loop starts: angle from +x, counter-clockwise, degrees.
+        #[serde(default)]
+        start_deg: f64,
+        /// Which way the camera looks.
+        #[serde(default)]
+        facing: OrbitFacing,
     },
 }
 
@@ -408,6 +426,13 @@ impl CameraSpec {
                         "use every: Ticks(1) or Hz(…) for a stand",
                     ));
                 }
+                if matches!(self.mount, CameraMount::Orbit { .. }) {
+                    return Err(scene.error(
+                        &f("every"),
+                        "an orbit moves at constant speed: give its frame rate instead of a distance",
+                        "use every: Hz(…) (frames per loop = rate × period_s) or Ticks(k)",
+                    ));
+                }
                 CaptureSchedule::EveryMetres(d)
             }
             ScheduleSpec::Hz(hz) if hz > 0.0 && hz.is_finite() && hz <= 1e6 => {
@@ -448,6 +473,7 @@ impl CameraSpec {
             name: CameraName(name),
             agent: None,
             stand: None,
+            orbit: None,
             mount: MountPose {
                 offset: glam::Vec3::new(self.forward, self.left, self.height),
                 yaw: self.mount_yaw_deg.to_radians(),
@@ -471,7 +497,7 @@ impl CameraSpec {
     ) -> Result<CameraSetup, SceneError> {
         let f = |name: &str| format!("cameras[{i}].{name}");
         let mut setup = self.check(i, scene)?;
-        let (agent, stand) = match self.mount {
+        let (agent, stand, orbit) = match self.mount {
             CameraMount::Agent(a) => {
                 if a as usize >= agents {
                     return Err(scene.error(
@@ -480,7 +506,7 @@ impl CameraSpec {
                         format!("use Agent(0) … Agent({})", agents.saturating_sub(1)),
                     ));
                 }
-                (Some(a), None)
+                (Some(a), None, None)
             }
             CameraMount::Stand { x, y, heading_deg } => {
                 let p = Vec2::new(x, y);
@@ -509,13 +535,87 @@ impl CameraSpec {
                         position: p,
                         heading: heading_deg.to_radians(),
                     }),
+                    None,
                 )
+            }
+            CameraMount::Orbit {
+                x,
+                y,
+                radius,
+                period_s,
+                start_deg,
+                facing,
+            } => {
+                let orbit = OrbitPath {
+                    center: glam::DVec2::new(x, y),
+                    radius,
+                    period_seconds: period_s,
+                    start: start_deg.to_radians(),
+                    facing,
+                };
+                check_orbit(scene, &f("mount"), &orbit, map, world)?;
+                (None, None, Some(orbit))
             }
         };
         setup.agent = agent;
         setup.stand = stand;
+        setup.orbit = orbit;
         Ok(setup)
     }
+}
+
+/// Checks that an orbit is a real circle whose every point lies on a free cell of `map`.
+fn check_orbit(
+    scene: &Scene,
+    field: &str,
+    orbit: &OrbitPath,
+    map: &GridMap,
+    world: &WorldConfig,
+) -> Result<(), SceneError> {
+    let finite = [orbit.center.x, orbit.center.y, orbit.start]
+        .iter()
+        .all(|v| v.is_finite());
+    if !(finite && orbit.radius > 0.0 && orbit.radius <= 1e4) {
+        return Err(scene.error(
+            field,
+            "an orbit needs a finite centre and start and a radius in (0, 10000] metres",
+            "use e.g. Orbit(x: 2.4, y: 3.6, radius: 1.6, period_s: 60)",
+        ));
+    }
+    if !(orbit.period_seconds > 0.0 && orbit.period_seconds <= 1e7) {
+        return Err(scene.error(
+            field,
+            format!(
+                "the loop time must be in (0, 10000000] seconds, found {}",
+                orbit.period_seconds
+            ),
+            "use e.g. period_s: 60",
+        ));
+    }
+    // Points along the loop at most a quarter cell apart.
+    let steps = ((std::f64::consts::TAU * orbit.radius / (world.cell_size as f64 / 4.0)).ceil()
+        as usize)
+        .clamp(16, 100_000);
+    for k in 0..steps {
+        let (p, _) = orbit.carrier_at(orbit.period_seconds * k as f64 / steps as f64);
+        let cell = world.cell_at(p.as_vec2());
+        if !map.contains(cell) || map.is_blocked(cell) {
+            let what = if map.contains(cell) {
+                format!("crosses the blocked cell {cell}")
+            } else {
+                "leaves the map".to_string()
+            };
+            return Err(scene.error(
+                field,
+                format!(
+                    "the orbit {what} at ({:.2}, {:.2}) m (the camera's carrier walks through it)",
+                    p.x, p.y
+                ),
+                "move the centre or shrink the radius so the whole circle stays on free cells",
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Checks every camera of a scene that does not need the map, and that no two share a name;

@@ -115,6 +115,7 @@ impl Scene {
             physics: Default::default(),
             imus: Vec::new(),
             cameras: Vec::new(),
+            mapping: None,
             source: SceneSource::default(),
         }
     }

@@ -6,6 +6,7 @@ mod error;
 pub mod imus;
 mod load;
 mod locate;
+pub mod mapping;
 mod model;
 mod validate;
 
@@ -17,6 +18,9 @@ pub use error::{SceneError, field_error, split_field_error};
 pub use imus::{ImuMount, ImuSpec, MountTargets, SensorSpec, validate_imus};
 pub use load::{Instance, PathVars};
 pub use locate::{PathSegment, line_col, locate, parse_path};
+pub use mapping::{
+    DepthSensor, DepthSpec, FusedImages, MapSharing, MappingSpec, PoseSpec, validate_mapping,
+};
 pub use model::{
     AgentSpec, AgentsSpec, MapSpec, ObstacleSpec, PhysicsSpec, PolicySpec, RobotSpec, Scene,
     SceneSource, WallSpec,

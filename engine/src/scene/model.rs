@@ -66,6 +66,9 @@ pub struct Scene {
     /// 360° and perspective cameras, mounted on agents or on stands; see docs/capture.md.
     #[serde(default)]
     pub cameras: Vec<super::CameraSpec>,
+    /// Fuse what the cameras capture into a TSDF map in the Map stage; see docs/mapping.md.
+    #[serde(default)]
+    pub mapping: Option<super::MappingSpec>,
     /// Where the scene came from (set by the loader).
     #[serde(skip)]
     pub source: SceneSource,

@@ -22,7 +22,7 @@ use bevy_ecs::prelude::*;
 use glam::{DVec2, Vec2};
 use panofleet_engine::camera::{
     Camera360, CameraId, CameraName, CameraOperator, CameraPlacement, CaptureSchedule,
-    CaptureState, PerspectiveCamera,
+    CaptureState, OrbitPath, PerspectiveCamera,
 };
 use panofleet_engine::components::Material;
 use panofleet_engine::motion::MotionSegment;
@@ -158,12 +158,9 @@ impl Plugin for CapturePlugin {
         }
         let instance = sim.instance().clone();
         let world_cfg = *sim.world_mut().resource::<WorldConfig>();
-        let setups = resolve_cameras(
-            &scene,
-            instance.agents.starts.len(),
-            &instance.map,
-            &world_cfg,
-        )?;
+        // Against the occupancy grid, which has the obstacles in metres too.
+        let grid = sim.world().resource::<OccupancyGrid>().map.clone();
+        let setups = resolve_cameras(&scene, instance.agents.starts.len(), &grid, &world_cfg)?;
         let textures = load_textures(&scene)?;
         let mut seed_rng = stream(scene.seed, "render.materials", 0);
         let shader = Shader {
@@ -267,6 +264,7 @@ pub fn capture_frames(
         Option<&Camera360>,
         Option<&PerspectiveCamera>,
         Option<&CameraOperator>,
+        Option<&OrbitPath>,
     )>,
 ) {
     outbox.frames.clear();
@@ -298,11 +296,13 @@ pub fn capture_frames(
     if pending.is_empty() {
         return;
     }
-    // Every camera's placement at a given instant (operators of all cameras are bodies).
+    // Every camera's placement at a given instant, `t` seconds into the tick (operators of
+    // all cameras are bodies).
+    let tick_start = clock.time_ns as f64 * 1e-9;
     let placement_at = |entity: Entity, t: f64| -> Option<(CameraPlacement, Option<u32>)> {
-        let (_, _, _, mount, _, _, mounted, stand, ..) = cameras.get(entity).ok()?;
-        match (mounted, stand) {
-            (Some(m), _) => {
+        let (_, _, _, mount, _, _, mounted, stand, _, _, _, orbit) = cameras.get(entity).ok()?;
+        match (mounted, stand, orbit) {
+            (Some(m), ..) => {
                 let (id, seg, _) = agents.get(m.0).ok()?;
                 let s = seg.sample(t);
                 Some((
@@ -310,10 +310,17 @@ pub fn capture_frames(
                     Some(id.0),
                 ))
             }
-            (None, Some(p)) => Some((
+            (None, Some(p), _) => Some((
                 CameraPlacement::from_carrier(p.position.as_dvec2(), p.heading as f64, mount),
                 None,
             )),
+            (None, None, Some(o)) => {
+                let (position, heading) = o.carrier_at(tick_start + t);
+                Some((
+                    CameraPlacement::from_carrier(position, heading, mount),
+                    None,
+                ))
+            }
             _ => None,
         }
     };
@@ -328,7 +335,7 @@ pub fn capture_frames(
         let Some((placement, agent)) = placement_at(p.entity, p.offset_seconds) else {
             continue;
         };
-        let Ok((_, _, name, _, _, _, _, _, erp, pinhole, _)) = cameras.get(p.entity) else {
+        let Ok((_, _, name, _, _, _, _, _, erp, pinhole, _, _)) = cameras.get(p.entity) else {
             continue;
         };
         // Bodies at this instant.

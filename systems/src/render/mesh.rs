@@ -324,7 +324,6 @@ impl TriangleMesh {
     /// Writes the mesh as binary little-endian PLY: vertices (x, y, z as float; red, green,
     /// blue), faces (vertex_indices as a uchar-counted int list; label as uchar).
     pub fn write_ply(&self, shader: &Shader, w: &mut dyn Write) -> std::io::Result<()> {
-        let enc = SrgbEncoder::default();
         write!(
             w,
             "ply\nformat binary_little_endian 1.0\ncomment panofleet ground-truth mesh (metres, z up)\n\
@@ -336,7 +335,27 @@ impl TriangleMesh {
             self.positions.len(),
             self.triangles.len()
         )?;
-        // Per-vertex colour: the albedo at the centroid of the vertex's face.
+        let colours = self.vertex_colours(shader);
+        let mut buf = Vec::with_capacity(self.positions.len() * 15 + self.triangles.len() * 14);
+        for (p, c) in self.positions.iter().zip(&colours) {
+            for v in [p.x, p.y, p.z] {
+                buf.extend_from_slice(&v.to_le_bytes());
+            }
+            buf.extend_from_slice(c);
+        }
+        for (t, l) in self.triangles.iter().zip(&self.labels) {
+            buf.push(3);
+            for &i in t {
+                buf.extend_from_slice(&(i as i32).to_le_bytes());
+            }
+            buf.push(*l as u8);
+        }
+        w.write_all(&buf)
+    }
+
+    /// Per-vertex sRGB colour: the albedo at the centroid of the vertex's face.
+    pub fn vertex_colours(&self, shader: &Shader) -> Vec<[u8; 3]> {
+        let enc = SrgbEncoder::default();
         let mut colours = vec![[0u8; 3]; self.positions.len()];
         for (ti, t) in self.triangles.iter().enumerate() {
             let [a, b, c] = self.tri(t);
@@ -363,21 +382,7 @@ impl TriangleMesh {
                 colours[i as usize] = [enc.encode(al.x), enc.encode(al.y), enc.encode(al.z)];
             }
         }
-        let mut buf = Vec::with_capacity(self.positions.len() * 15 + self.triangles.len() * 14);
-        for (p, c) in self.positions.iter().zip(&colours) {
-            for v in [p.x, p.y, p.z] {
-                buf.extend_from_slice(&v.to_le_bytes());
-            }
-            buf.extend_from_slice(c);
-        }
-        for (t, l) in self.triangles.iter().zip(&self.labels) {
-            buf.push(3);
-            for &i in t {
-                buf.extend_from_slice(&(i as i32).to_le_bytes());
-            }
-            buf.push(*l as u8);
-        }
-        w.write_all(&buf)
+        colours
     }
 }
 

@@ -195,3 +195,54 @@ fn bad_camera_settings_point_at_the_field() {
         assert!(e.contains(field), "{cams}: {e}");
     }
 }
+
+#[test]
+fn an_orbiting_camera_is_carried_round_its_circle_looking_ahead() {
+    // Map 10 × 5 cells of 1 m, a block at (row 2, col 4): the circle round (7.0, 2.5) of
+    // radius 1.5 stays on free cells. 4 s per loop, 2 frames a second, 4 ticks of 1 s.
+    let text = scene(
+        r#"(mount: Orbit(x: 7.0, y: 2.5, radius: 1.5, period_s: 4.0, start_deg: 0), every: Hz(2.0),
+            kind: Perspective(width: 16, height: 12))"#,
+        "",
+    );
+    let shots = frames(&text, 1, 4);
+    assert_eq!(shots.len(), 8, "a loop's worth and again");
+    for (k, f) in shots.iter().enumerate() {
+        let angle = std::f64::consts::TAU * k as f64 / 8.0;
+        let c = f.pose.centre();
+        assert!(
+            (c.x - (7.0 + 1.5 * angle.cos())).abs() < 1e-6,
+            "frame {k}: {c}"
+        );
+        assert!(
+            (c.y - (2.5 + 1.5 * angle.sin())).abs() < 1e-6,
+            "frame {k}: {c}"
+        );
+        assert!((c.z - 1.0).abs() < 1e-9);
+        // Forward: the optical axis is the circle's tangent (counter-clockwise).
+        let axis = f.pose.camera_to_world.z_axis.truncate();
+        let tangent = panofleet::engine::glam::DVec3::new(-angle.sin(), angle.cos(), 0.0);
+        assert!((axis - tangent).length() < 1e-6, "frame {k}: {axis}");
+    }
+}
+
+#[test]
+fn an_orbit_through_a_blocked_cell_or_by_distance_is_refused_with_the_fix() {
+    let error = |camera: &str| {
+        let text = scene(camera, "");
+        match Scene::from_ron(&text, None) {
+            Err(e) => e.to_string(),
+            Ok(s) => panofleet::testkit::build(s, 1).err().unwrap().to_string(),
+        }
+    };
+    // Round (4.5, 2.5): the circle of radius 1 runs through the blocked cell (row 2, col 4).
+    let e = error("(mount: Orbit(x: 4.5, y: 1.5, radius: 1.0, period_s: 10.0), every: Hz(1.0))");
+    assert!(
+        e.contains("cameras[0].mount") && e.contains("blocked cell"),
+        "{e}"
+    );
+    let e = error("(mount: Orbit(x: 7.0, y: 2.5, radius: 1.5, period_s: 4.0), every: Metres(0.5))");
+    assert!(e.contains("cameras[0].every") && e.contains("Hz"), "{e}");
+    let e = error("(mount: Orbit(x: 7.0, y: 2.5, radius: -1.0, period_s: 4.0), every: Hz(1.0))");
+    assert!(e.contains("radius"), "{e}");
+}

@@ -14,6 +14,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod study;
 
 pub use panofleet_capture as capture;
 pub use panofleet_dcc as dcc;

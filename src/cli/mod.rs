@@ -3,8 +3,12 @@
 
 mod bench;
 mod capture;
+mod eval;
+mod fuse;
 mod inspect;
 mod merge;
+mod recon_study;
+mod reconstruct;
 mod run;
 mod thetaimu;
 mod train;
@@ -42,6 +46,17 @@ enum Command {
     /// Train the DCC policy from a config (LaCAM imitation, then DQN); resumes from the run
     /// folder's checkpoint. Needs a build with `--features train`.
     Train(train::TrainArgs),
+    /// Run a scene with mapping and write each map's mesh, the ground truth, the metrics
+    /// (F-score against the culled ground truth) and a top-down picture.
+    Reconstruct(reconstruct::ReconstructArgs),
+    /// Fuse a capture / ScanNet / Atlas folder into a TSDF volume and write its mesh (PLY).
+    Fuse(fuse::FuseArgs),
+    /// Compare a predicted mesh with a ground-truth mesh: accuracy, completeness, precision,
+    /// recall, F-score, Chamfer distance.
+    Eval(eval::EvalArgs),
+    /// Run (or resume) the thesis's reconstruction study (§3.4: 360° vs perspective, frames
+    /// needed, operator removal, ERP vs views vs faces) and write its document with plots.
+    ReconStudy(recon_study::ReconStudyArgs),
 }
 
 /// A failure of a subcommand, printed as one message.
@@ -106,5 +121,9 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Inspect(args) => inspect::run(args),
         Command::Thetaimu(args) => thetaimu::run(args),
         Command::Train(args) => train::run(args),
+        Command::Reconstruct(args) => reconstruct::run(args),
+        Command::Fuse(args) => fuse::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::ReconStudy(args) => recon_study::run(args),
     }
 }

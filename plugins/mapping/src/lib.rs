@@ -12,6 +12,9 @@
 //! | [`FleetMaps`] | the TSDF maps by owner, the fusion settings, what was fused ([`MappingStats`]) |
 //! | [`fuse_captures`] | the Map-stage system |
 //! | [`ground_truth_mesh`] | the scene's static geometry as the mesh a map is evaluated against |
+//! | [`reconstruct`] | a whole run behind `panofleet reconstruct`: meshes, metrics, pictures |
+
+pub mod reconstruct;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
@@ -132,6 +135,16 @@ impl FleetMaps {
     /// Which labels are never fused.
     pub fn ignored_labels(&self) -> &[u8] {
         &self.ignore
+    }
+
+    /// The map a capture goes into.
+    pub fn owner_of(&self, frame: &CapturedFrame) -> MapOwner {
+        match self.sharing {
+            MapSharing::Shared => MapOwner::Fleet,
+            MapSharing::PerRobot => frame
+                .agent
+                .map_or(MapOwner::Camera(frame.camera), MapOwner::Agent),
+        }
     }
 }
 
@@ -302,12 +315,7 @@ pub fn fuse_captures(
         if images.is_empty() {
             continue;
         }
-        let owner = match fleet.sharing {
-            MapSharing::Shared => MapOwner::Fleet,
-            MapSharing::PerRobot => frame
-                .agent
-                .map_or(MapOwner::Camera(frame.camera), MapOwner::Agent),
-        };
+        let owner = fleet.owner_of(frame);
         let volume = fleet.volume;
         let map = fleet
             .maps

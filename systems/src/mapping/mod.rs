@@ -14,6 +14,7 @@
 //! | [`pose_drift`] | pose sources: ground truth, random-walk drift |
 //! | [`evaluation`] | accuracy, completeness, precision, recall, F-score, Chamfer; visibility culling |
 //! | [`dataset`] | ScanNet / capture folder reader, `fuse_sequence` |
+//! | [`picture`] | a top-down picture of a map over the floor plan |
 
 pub mod dataset;
 pub mod depth;
@@ -22,6 +23,7 @@ pub mod frame;
 pub mod integrate;
 pub mod marching_cubes;
 pub mod mesh;
+pub mod picture;
 pub mod pose_drift;
 pub mod volume;
 

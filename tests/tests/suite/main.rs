@@ -11,6 +11,7 @@ mod determinism;
 mod golden_env;
 mod golden_observations;
 mod imu_simulation;
+mod mapping_cli;
 mod mapping_stage;
 mod planners;
 mod readme_example;

@@ -1,0 +1,142 @@
+//! `panofleet fuse <folder> --out mesh.ply`: fuses a folder in the layout `panofleet capture`
+//! writes (one sequence, or a capture root with several; ScanNet / Atlas folders from other
+//! tools too) into one TSDF volume and writes its mesh, with a progress bar.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use panofleet_engine::resources::Parallelism;
+use panofleet_systems::mapping::{
+    DepthModel, FuseOptions, MeshOptions, SensorPreset, TsdfConfig, extract_mesh, fuse_sequence,
+};
+use panofleet_systems::render::SemanticLabel;
+
+use super::CliError;
+use super::reconstruct::DepthArg;
+
+/// Arguments of `panofleet fuse`.
+#[derive(Args, Debug)]
+pub struct FuseArgs {
+    /// A sequence folder (color/, depth/, pose/, intrinsics.txt; or an ERP folder) or a
+    /// capture root holding several.
+    folder: PathBuf,
+    /// The mesh to write (binary PLY).
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Voxel side, metres.
+    #[arg(long, default_value_t = 0.04)]
+    voxel: f32,
+    /// Truncation distance, voxels.
+    #[arg(long, default_value_t = 3.0)]
+    truncation: f32,
+    /// Depth source.
+    #[arg(long, value_enum, default_value_t = DepthArg::GroundTruth)]
+    depth: DepthArg,
+    /// Carve free space along the rays.
+    #[arg(long)]
+    carve: bool,
+    /// Pixels with these labels are ignored (comma-separated names, e.g. robot,operator).
+    #[arg(long, value_delimiter = ',')]
+    ignore_labels: Vec<String>,
+    /// Use every n-th frame.
+    #[arg(long, default_value_t = 1)]
+    stride: usize,
+    /// At most this many frames (after the stride).
+    #[arg(long)]
+    max_frames: Option<usize>,
+    /// Seed of depth noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Threads (results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Runs `panofleet fuse`.
+pub fn run(args: FuseArgs) -> Result<(), CliError> {
+    if args.stride == 0 {
+        return Err(CliError::Usage("--stride must be at least 1".into()));
+    }
+    let mut ignore = Vec::new();
+    for name in &args.ignore_labels {
+        let Some(l) = SemanticLabel::ALL
+            .iter()
+            .find(|l| l.name() == name.as_str())
+        else {
+            let names: Vec<&str> = SemanticLabel::ALL.iter().map(|l| l.name()).collect();
+            return Err(CliError::Usage(format!(
+                "--ignore-labels: there is no label {name:?}; use some of: {}",
+                names.join(", ")
+            )));
+        };
+        ignore.push(*l as u8);
+    }
+    let mut options = FuseOptions {
+        volume: TsdfConfig {
+            voxel_size: args.voxel,
+            truncation_voxels: args.truncation,
+            max_weight: None,
+        },
+        depth: match args.depth {
+            DepthArg::GroundTruth => DepthModel::GroundTruth,
+            DepthArg::KinectV1 => DepthModel::Sensor(SensorPreset::KinectV1),
+        },
+        seed: args.seed,
+        ignore_labels: ignore,
+        stride: args.stride,
+        max_frames: args.max_frames,
+        ..Default::default()
+    };
+    options.integration.carve_free_space = args.carve;
+    options
+        .volume
+        .validate()
+        .map_err(|e| CliError::Usage(format!("--voxel / --truncation: {e}")))?;
+    let parallelism = Parallelism::with_threads(args.threads);
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(0);
+        b.set_style(
+            ProgressStyle::with_template(
+                "fuse [{elapsed_precise}] {bar:30} frame {pos}/{len} ({eta})",
+            )
+            .expect("template"),
+        );
+        b
+    };
+    let (volume, report) =
+        fuse_sequence(&args.folder, &options, &parallelism, &mut |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        })
+        .map_err(|e| CliError::Usage(e.to_string()))?;
+    bar.finish_and_clear();
+    let mesh = extract_mesh(&volume, &MeshOptions::default(), &parallelism);
+    mesh.write_ply(&args.out)
+        .map_err(|e| CliError::Usage(e.to_string()))?;
+    let memory = volume.memory();
+    println!(
+        "fused      {} frames ({:.1} s reading, {:.1} s integrating)",
+        report.frames, report.read_seconds, report.integrate_seconds
+    );
+    println!(
+        "map        {} blocks, {:.1} MB, {:.2} m² of surface{}",
+        memory.blocks,
+        memory.megabytes(),
+        mesh.area(),
+        memory
+            .bytes_per_square_metre(mesh.area())
+            .map_or(String::new(), |b| format!(" ({:.0} bytes per m²)", b))
+    );
+    println!(
+        "mesh       {} ({} triangles)",
+        args.out.display(),
+        mesh.len()
+    );
+    Ok(())
+}

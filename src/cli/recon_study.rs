@@ -1,0 +1,86 @@
+//! `panofleet recon-study <scene.ron>`: runs (or resumes) the reconstruction study of the
+//! thesis's §3.4 and writes its document with plots (docs/reconstruction-study.md).
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::CliError;
+use crate::study::reconstruction::{StudyOptions, run_study};
+
+/// Arguments of `panofleet recon-study`.
+#[derive(Args, Debug)]
+pub struct ReconStudyArgs {
+    /// The study scene (scenes/recon-study-room.ron).
+    scene: PathBuf,
+    /// The study folder: captured frames and results.jsonl (several GB; a rerun resumes).
+    #[arg(long, value_name = "DIR", default_value = "out/recon-study")]
+    out: PathBuf,
+    /// The document to write; its plots go into the folder of the same name.
+    #[arg(
+        long,
+        value_name = "FILE",
+        default_value = "docs/reconstruction-study.md"
+    )]
+    doc: PathBuf,
+    /// Random draws per subset size.
+    #[arg(long, default_value_t = 3)]
+    draws: usize,
+    /// Subset sizes of the 360° camera (raw frames; the whole loop is always added).
+    #[arg(long, value_delimiter = ',', default_value = "2,5,10,20,50,100,200")]
+    erp_frames: Vec<usize>,
+    /// Subset sizes of the phone (raw frames; the whole loop is always added).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "2,5,10,20,50,100,200,400"
+    )]
+    phone_frames: Vec<usize>,
+    /// Voxel side, metres.
+    #[arg(long, default_value_t = 0.04)]
+    voxel: f32,
+    /// Threads (results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Print nothing while running.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Runs `panofleet recon-study`.
+pub fn run(args: ReconStudyArgs) -> Result<(), CliError> {
+    if args.draws == 0 || args.draws > 100 {
+        return Err(CliError::Usage(format!(
+            "--draws {}: use 1 to 100",
+            args.draws
+        )));
+    }
+    if !(args.voxel >= 0.005 && args.voxel <= 1.0) {
+        return Err(CliError::Usage(format!(
+            "--voxel {}: use a side between 0.005 and 1 metre, e.g. 0.04",
+            args.voxel
+        )));
+    }
+    if args.erp_frames.contains(&0) || args.phone_frames.contains(&0) {
+        return Err(CliError::Usage(
+            "subset sizes must be at least 1 frame".into(),
+        ));
+    }
+    let mut options = StudyOptions::new(&args.scene, &args.out, &args.doc);
+    options.draws = args.draws;
+    options.erp_frames = args.erp_frames;
+    options.phone_frames = args.phone_frames;
+    options.voxel = args.voxel;
+    options.threads = args.threads;
+    let quiet = args.quiet;
+    run_study(&options, &mut |line| {
+        if !quiet {
+            eprintln!("{line}");
+        }
+    })
+    .map_err(|e| CliError::Usage(e.to_string()))?;
+    if !quiet {
+        println!("wrote {}", args.doc.display());
+    }
+    Ok(())
+}

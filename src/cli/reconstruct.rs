@@ -1,0 +1,150 @@
+//! `panofleet reconstruct <scene.ron> --out DIR`: runs the scene with mapping on (the scene's
+//! `mapping` entry, or the defaults when it has none) and writes each map's mesh, the ground
+//! truth, the metrics against the culled ground truth (eval.json, eval.md) and a top-down
+//! picture; see docs/mapping.md.
+
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use panofleet_engine::scene::{DepthSensor, DepthSpec, FusedImages};
+use panofleet_mapping::reconstruct::{ReconstructOptions, reconstruct};
+
+use super::CliError;
+use crate::prelude::*;
+
+/// Where fused depth comes from, on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum DepthArg {
+    /// The renderer's depth.
+    GroundTruth,
+    /// Kinect v1 noise (Nguyen et al. 2012).
+    KinectV1,
+}
+
+/// Which images of a 360° camera are fused, on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ViewsArg {
+    /// The ERP frame, projected spherically.
+    Erp,
+    /// Its perspective views.
+    Views,
+    /// Both.
+    Both,
+}
+
+/// Arguments of `panofleet reconstruct`.
+#[derive(Args, Debug)]
+pub struct ReconstructArgs {
+    /// The scene file (RON) with cameras (and optionally `mapping`).
+    scene: PathBuf,
+    /// Output folder (must be empty).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Voxel side, metres (overrides the scene's).
+    #[arg(long)]
+    voxel: Option<f32>,
+    /// Depth source (overrides the scene's).
+    #[arg(long, value_enum)]
+    depth: Option<DepthArg>,
+    /// Which images of 360° cameras are fused (overrides the scene's).
+    #[arg(long, value_enum)]
+    views: Option<ViewsArg>,
+    /// F-score threshold, metres.
+    #[arg(long, default_value_t = 0.05)]
+    threshold: f32,
+    /// Override the scene's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Override the scene's max_steps.
+    #[arg(long)]
+    max_steps: Option<u32>,
+    /// Threads for rendering and fusion (results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Runs `panofleet reconstruct`.
+pub fn run(args: ReconstructArgs) -> Result<(), CliError> {
+    if args.max_steps == Some(0) {
+        return Err(CliError::Usage("--max-steps must be at least 1".into()));
+    }
+    if !(args.threshold > 0.0 && args.threshold.is_finite()) {
+        return Err(CliError::Usage(format!(
+            "--threshold {}: use a positive distance in metres, e.g. 0.05",
+            args.threshold
+        )));
+    }
+    let mut scene = Scene::load(&args.scene).map_err(SimError::from)?;
+    if let Some(s) = args.seed {
+        scene.seed = s;
+    }
+    if let Some(m) = args.max_steps {
+        scene.max_steps = m;
+    }
+    let defaulted = scene.mapping.is_none();
+    let mut mapping = scene.mapping.clone().unwrap_or_default();
+    if let Some(v) = args.voxel {
+        mapping.voxel = v;
+    }
+    if let Some(d) = args.depth {
+        mapping.depth = match d {
+            DepthArg::GroundTruth => DepthSpec::GroundTruth,
+            DepthArg::KinectV1 => DepthSpec::Sensor(DepthSensor::KinectV1),
+        };
+    }
+    if let Some(v) = args.views {
+        mapping.views = match v {
+            ViewsArg::Erp => FusedImages::Erp,
+            ViewsArg::Views => FusedImages::Views,
+            ViewsArg::Both => FusedImages::Both,
+        };
+    }
+    scene.mapping = Some(mapping);
+    // The overrides are checked as the scene's own values are.
+    panofleet_engine::scene::validate_mapping(&scene).map_err(SimError::from)?;
+    if defaulted && !args.quiet {
+        eprintln!(
+            "note: {} has no `mapping` entry; fusing with the defaults (4 cm voxels, ERP frames, ground-truth depth)",
+            args.scene.display()
+        );
+    }
+    let mut sim = Sim::builder(scene.clone())
+        .add_plugins(crate::DefaultPlugins)
+        .threads(args.threads)
+        .build()?;
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(scene.max_steps as u64);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{spinner} reconstruct [{elapsed_precise}] {bar:30} tick {pos}/{len}",
+            )
+            .expect("template"),
+        );
+        b
+    };
+    let mut options = ReconstructOptions::new(&args.out);
+    options.eval.threshold = args.threshold;
+    let result = reconstruct(&mut sim, &scene, &options, &mut |tick, _| {
+        bar.set_position(tick as u64)
+    })
+    .map_err(|e| CliError::Usage(e.to_string()))?;
+    bar.finish_and_clear();
+    println!("scene      {}", args.scene.display());
+    println!("out        {}", args.out.display());
+    println!(
+        "fused      {} captures, {} images in {} ticks ({:.1} s fusing)",
+        result.stats.captures, result.stats.images, result.ticks, result.stats.seconds
+    );
+    println!(
+        "visible    {:.1}% of the ground-truth surface was seen",
+        result.visible_fraction * 100.0
+    );
+    print!("{}", result.to_markdown());
+    Ok(())
+}

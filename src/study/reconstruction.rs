@@ -1,0 +1,998 @@
+//! The thesis's reconstruction studies (§3.4, Figure 3.6) with our numbers, written as a
+//! document (`panofleet recon-study`): a camera operator walks one loop of the thesis-sized
+//! room carrying a 360° camera (and, in a second walk, is in its picture) and a 72° phone; the
+//! frames are captured once ([`run_capture`]), then random subsets of them are fused (TSDF)
+//! and scored (F-score at 5 cm against the ground truth culled to what the loop saw), for
+//! ground-truth depth and for Kinect v1 noise:
+//!
+//! - 360° against perspective at equal numbers of raw frames (the ERP through its four views,
+//!   the ERP fused directly, the phone);
+//! - the frames needed to come within 5 % of the best F-score, and ERP frames per m²;
+//! - camera-operator removal: unfiltered, the cube face the operator stands in dropped (the
+//!   thesis's filter), the operator's pixels masked by their label;
+//! - the ERP fused directly against its four views and its six cube faces: F-score and time.
+//!
+//! Every fusion is one line of `results.jsonl` in the study folder; a rerun resumes.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use panofleet_capture::CaptureRig;
+use panofleet_capture::export::WriteOptions;
+use panofleet_capture::session::{CaptureError, CaptureOptions, run_capture};
+use panofleet_engine::io::{fingerprint, write_atomic};
+use panofleet_engine::prelude::*;
+use panofleet_engine::rng::stream;
+use panofleet_engine::scene::{CameraKindSpec, OperatorSpec, ViewsSpec};
+use panofleet_mapping::ground_truth_mesh;
+use panofleet_systems::mapping::dataset::ReadOptions;
+use panofleet_systems::mapping::{
+    ColouredMesh, DatasetError, DepthFrame, EvalOptions, Frame, IntegrationOptions, MeshOptions,
+    SensorPreset, Sequence, TsdfConfig, TsdfVolume, VisibilityCuller, evaluate_meshes,
+    extract_mesh, integrate,
+};
+use panofleet_systems::render::SemanticLabel;
+use rand::seq::index::sample;
+use serde::{Deserialize, Serialize};
+
+use super::plot::{LineChart, Series, write_line_chart};
+
+/// The thesis's numbers this study sets ours beside.
+pub mod thesis {
+    /// Peak F-score of the 360° camera (Atlas on RGB, real LiDAR ground truth).
+    pub const PEAK_FSCORE: f64 = 0.297;
+    /// Raw ERP frames needed for a near-optimal mesh.
+    pub const ERP_FRAMES_NEEDED: usize = 100;
+    /// Perspective frames needed for a near-optimal mesh.
+    pub const PERSPECTIVE_FRAMES_NEEDED: usize = 400;
+    /// ERP frames per square metre.
+    pub const ERP_PER_SQUARE_METRE: f64 = 3.34;
+    /// The test room's floor area, m² (4.4 m × 6.8 m).
+    pub const ROOM_AREA: f64 = 29.92;
+}
+
+/// Why the study could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum StudyError {
+    /// The scene.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The capture of the frames.
+    #[error(transparent)]
+    Capture(#[from] CaptureError),
+    /// Reading the captured frames.
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    /// The scene is not a study scene.
+    #[error("{scene}: {message}; {fix}")]
+    Setup {
+        /// The scene file.
+        scene: String,
+        /// What is missing.
+        message: String,
+        /// How to fix it.
+        fix: String,
+    },
+    /// A file could not be read or written.
+    #[error("{}: {message}", path.display())]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// The evaluation.
+    #[error("evaluation: {0}")]
+    Eval(String),
+}
+
+/// How to run the study.
+#[derive(Clone, Debug)]
+pub struct StudyOptions {
+    /// The study scene (a 360° camera named `theta` with six views and a phone named
+    /// `phone`, both carried round the room).
+    pub scene: PathBuf,
+    /// The study folder: captured frames and `results.jsonl` (large; not for the repository).
+    pub out: PathBuf,
+    /// The document to write.
+    pub doc: PathBuf,
+    /// The folder of its plots.
+    pub plots: PathBuf,
+    /// Subset sizes of the 360° camera, raw frames (the whole loop is always added).
+    pub erp_frames: Vec<usize>,
+    /// Subset sizes of the phone, raw frames (the whole loop is always added).
+    pub phone_frames: Vec<usize>,
+    /// Random draws per subset size.
+    pub draws: usize,
+    /// Voxel side, metres.
+    pub voxel: f32,
+    /// Threads (results do not depend on it).
+    pub threads: usize,
+}
+
+impl StudyOptions {
+    /// The defaults for `scene`, into `out`, writing `doc`.
+    pub fn new(
+        scene: impl Into<PathBuf>,
+        out: impl Into<PathBuf>,
+        doc: impl Into<PathBuf>,
+    ) -> Self {
+        let doc = doc.into();
+        let plots = doc.with_extension("");
+        Self {
+            scene: scene.into(),
+            out: out.into(),
+            doc,
+            plots,
+            erp_frames: vec![2, 5, 10, 20, 50, 100, 200],
+            phone_frames: vec![2, 5, 10, 20, 50, 100, 200, 400],
+            draws: 3,
+            voxel: 0.04,
+            threads: 2,
+        }
+    }
+}
+
+/// Which images of the loop are fused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum Images {
+    /// The 360° camera's four horizontal views (the thesis's pipeline).
+    FourViews,
+    /// The ERP frames, fused spherically.
+    ErpDirect,
+    /// The six cube faces.
+    SixFaces,
+    /// The 72° phone.
+    Phone,
+    /// Four views of the walk with the operator in the picture, unfiltered.
+    OperatorUnfiltered,
+    /// The same without the cube face the operator stands in (the thesis's filter).
+    OperatorFaceDropped,
+    /// The same with the operator's pixels masked by their label.
+    OperatorMasked,
+}
+
+impl Images {
+    /// Legend text.
+    pub fn label(self) -> &'static str {
+        match self {
+            Images::FourViews => "360°: four 90° views",
+            Images::ErpDirect => "360°: ERP fused directly",
+            Images::SixFaces => "360°: six cube faces",
+            Images::Phone => "phone (72°)",
+            Images::OperatorUnfiltered => "operator in view: unfiltered",
+            Images::OperatorFaceDropped => "operator: its cube face dropped (thesis)",
+            Images::OperatorMasked => "operator: its pixels masked (labels)",
+        }
+    }
+
+    fn is_phone(self) -> bool {
+        self == Images::Phone
+    }
+}
+
+/// Where fused depth comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum Depth {
+    /// The renderer's depth.
+    GroundTruth,
+    /// Kinect v1 noise.
+    KinectV1,
+}
+
+impl Depth {
+    fn label(self) -> &'static str {
+        match self {
+            Depth::GroundTruth => "ground-truth depth",
+            Depth::KinectV1 => "Kinect v1 depth noise",
+        }
+    }
+}
+
+/// One fusion of the study (a line of `results.jsonl`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Fusion {
+    /// What was fused.
+    pub images: Images,
+    /// Depth source.
+    pub depth: Depth,
+    /// Raw frames (ERP captures or phone frames).
+    pub frames: usize,
+    /// Which random draw.
+    pub draw: usize,
+    /// Images fused (views, faces or frames).
+    pub fused_images: usize,
+    /// F-score at 5 cm.
+    pub fscore: f64,
+    /// Precision at 5 cm.
+    pub precision: f64,
+    /// Recall at 5 cm.
+    pub recall: f64,
+    /// Accuracy, metres.
+    pub accuracy: f64,
+    /// Completeness, metres.
+    pub completeness: f64,
+    /// Wall time integrating, seconds (not deterministic).
+    pub integrate_seconds: f64,
+    /// Memory of the map, MB.
+    pub megabytes: f64,
+}
+
+type Key = (Images, Depth, usize, usize);
+
+impl Fusion {
+    fn key(&self) -> Key {
+        (self.images, self.depth, self.frames, self.draw)
+    }
+}
+
+/// The loop's frames on disk.
+struct Captured {
+    erp: Sequence,
+    views: Sequence,
+    phone: Sequence,
+    operator_views: Sequence,
+    /// Views per ERP frame (6) and the index of the face the operator stands in.
+    views_per_frame: usize,
+    operator_face: usize,
+}
+
+fn file_error(path: &Path) -> impl Fn(String) -> StudyError + '_ {
+    move |message| StudyError::File {
+        path: path.to_path_buf(),
+        message,
+    }
+}
+
+fn capture_into(scene: &Scene, out: &Path, threads: usize) -> Result<(), StudyError> {
+    let resume = out.join(panofleet_capture::session::MANIFEST).exists();
+    let write = WriteOptions::default();
+    let options = CaptureOptions {
+        out: out.to_path_buf(),
+        write,
+        resume,
+        ground_truth_density: None,
+        fingerprint: fingerprint(&[
+            scene.source.text.as_bytes(),
+            format!("{:?}", scene.cameras.len()).as_bytes(),
+            b"recon-study",
+        ]),
+    };
+    let mut sim = Sim::builder(scene.clone())
+        .add_plugins(crate::DefaultPlugins)
+        .threads(threads)
+        .build()?;
+    run_capture(&mut sim, scene, &options, &mut |_| {})?;
+    Ok(())
+}
+
+/// The operator walk: the 360° camera alone, with a camera operator behind it.
+fn operator_scene(scene: &Scene) -> Scene {
+    let mut s = scene.clone();
+    s.cameras.retain(|c| c.name.as_deref() == Some("theta"));
+    let operator: OperatorSpec = ron::from_str("()").expect("every operator field has a default");
+    s.cameras[0].operator = Some(operator);
+    s.cameras[0].name = Some("theta-operator".into());
+    s
+}
+
+fn check_scene(scene: &Scene, path: &Path) -> Result<(), StudyError> {
+    let err = |message: &str, fix: &str| StudyError::Setup {
+        scene: path.display().to_string(),
+        message: message.into(),
+        fix: fix.into(),
+    };
+    let theta = scene
+        .cameras
+        .iter()
+        .find(|c| c.name.as_deref() == Some("theta"))
+        .ok_or_else(|| {
+            err(
+                "there is no 360° camera named `theta`",
+                "use scenes/recon-study-room.ron, or name the 360° camera `theta`",
+            )
+        })?;
+    match &theta.kind {
+        CameraKindSpec::Erp {
+            views: ViewsSpec::Six,
+            ..
+        } => {}
+        _ => {
+            return Err(err(
+                "camera `theta` must be an ERP camera with `views: Six` (its four horizontal views and six faces are compared)",
+                "give it `kind: Erp(views: Six)`",
+            ));
+        }
+    }
+    let phone = scene
+        .cameras
+        .iter()
+        .find(|c| c.name.as_deref() == Some("phone"))
+        .ok_or_else(|| {
+            err(
+                "there is no perspective camera named `phone`",
+                "add the 72° phone camera of scenes/recon-study-room.ron",
+            )
+        })?;
+    if !matches!(phone.kind, CameraKindSpec::Perspective { .. }) {
+        return Err(err(
+            "camera `phone` must be a perspective camera",
+            "give it `kind: Perspective(fov_deg: 72)`",
+        ));
+    }
+    Ok(())
+}
+
+/// Opens the captured sequences and finds the operator's face.
+fn open(out: &Path) -> Result<Captured, StudyError> {
+    let read = ReadOptions::default();
+    let erp = Sequence::open(&out.join("capture/theta/erp"), read)?;
+    let views = Sequence::open(&out.join("capture/theta/views"), read)?;
+    let phone = Sequence::open(&out.join("capture/phone"), read)?;
+    let operator_views = Sequence::open(&out.join("capture-operator/theta-operator/views"), read)?;
+    let views_per_frame = views.len() / erp.len().max(1);
+    // The face the operator stands in: the view with the most operator pixels in frame 0.
+    let operator = SemanticLabel::Operator as u8;
+    let mut best = (0usize, 0usize);
+    for j in 0..views_per_frame.min(4) {
+        let f = operator_views.read_frame(j)?;
+        let n = f
+            .labels
+            .as_ref()
+            .map_or(0, |l| l.iter().filter(|&&v| v == operator).count());
+        if n > best.1 {
+            best = (j, n);
+        }
+    }
+    Ok(Captured {
+        erp,
+        views,
+        phone,
+        operator_views,
+        views_per_frame,
+        operator_face: best.0,
+    })
+}
+
+/// The (sequence, frame index) of the images fused for raw frame `i`.
+fn images_of(c: &Captured, images: Images, i: usize) -> Vec<(&Sequence, usize)> {
+    let v = c.views_per_frame;
+    match images {
+        Images::ErpDirect => vec![(&c.erp, i)],
+        Images::FourViews => (0..4).map(|j| (&c.views, i * v + j)).collect(),
+        Images::SixFaces => (0..v).map(|j| (&c.views, i * v + j)).collect(),
+        Images::Phone => vec![(&c.phone, i)],
+        Images::OperatorUnfiltered | Images::OperatorMasked => {
+            (0..4).map(|j| (&c.operator_views, i * v + j)).collect()
+        }
+        Images::OperatorFaceDropped => (0..4)
+            .filter(|&j| j != c.operator_face)
+            .map(|j| (&c.operator_views, i * v + j))
+            .collect(),
+    }
+}
+
+/// Fuses the images of `frames` and scores the mesh.
+#[allow(clippy::too_many_arguments)]
+fn fuse(
+    c: &Captured,
+    images: Images,
+    depth: Depth,
+    frames: &[usize],
+    volume: TsdfConfig,
+    seed: u64,
+    ground_truth: &ColouredMesh,
+    culler: &VisibilityCuller,
+    parallelism: &Parallelism,
+) -> Result<(Fusion, usize), StudyError> {
+    let mut map = TsdfVolume::new(volume).map_err(|e| StudyError::Eval(e.to_string()))?;
+    let options = IntegrationOptions::default();
+    let mut ignore = vec![SemanticLabel::Robot as u8];
+    if images == Images::OperatorMasked {
+        ignore.push(SemanticLabel::Operator as u8);
+    }
+    let (mut fused, mut seconds) = (0usize, 0.0f64);
+    for &i in frames {
+        for (seq, k) in images_of(c, images, i) {
+            let mut frame: Frame = seq.read_frame(k)?;
+            if depth == Depth::KinectV1 {
+                // The same image gets the same noise in every subset (paired comparisons).
+                frame.depth = SensorPreset::KinectV1.model().apply(
+                    &frame.projection,
+                    &frame.depth,
+                    seed ^ fingerprint(&[seq.root.to_string_lossy().as_bytes()]),
+                    k as u64,
+                    parallelism,
+                );
+            }
+            let mask = frame.label_mask(&ignore);
+            let t0 = Instant::now();
+            integrate(
+                &mut map,
+                &frame.view(mask.as_deref()),
+                &options,
+                parallelism,
+            )
+            .map_err(|e| StudyError::Eval(format!("{}: {e}", seq.frames[k].depth.display())))?;
+            seconds += t0.elapsed().as_secs_f64();
+            fused += 1;
+        }
+    }
+    let mesh = extract_mesh(&map, &MeshOptions::default(), parallelism);
+    let eval = evaluate_meshes(
+        &mesh,
+        ground_truth,
+        Some(culler),
+        &EvalOptions::default(),
+        parallelism,
+    )
+    .map_err(|e| StudyError::Eval(e.to_string()))?;
+    Ok((
+        Fusion {
+            images,
+            depth,
+            frames: frames.len(),
+            draw: 0,
+            fused_images: fused,
+            fscore: eval.fscore,
+            precision: eval.precision,
+            recall: eval.recall,
+            accuracy: eval.accuracy,
+            completeness: eval.completeness,
+            integrate_seconds: seconds,
+            megabytes: map.memory().megabytes(),
+        },
+        fused,
+    ))
+}
+
+fn read_results(path: &Path) -> Result<Vec<Fusion>, StudyError> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(file_error(path)(e.to_string())),
+    };
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str::<Fusion>(line) {
+            Ok(f) => out.push(f),
+            // An interrupted append leaves a torn last line: it is done again.
+            Err(_) if n + 1 == text.lines().count() => {}
+            Err(e) => {
+                return Err(file_error(path)(format!(
+                    "line {}: not a study result ({e}); delete the line or the file to redo it",
+                    n + 1
+                )));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Runs (or resumes) the study and writes its document and plots; `progress` hears one line
+/// per step.
+pub fn run_study(options: &StudyOptions, progress: &mut dyn FnMut(&str)) -> Result<(), StudyError> {
+    let mut scene = Scene::load(&options.scene).map_err(SimError::from)?;
+    check_scene(&scene, &options.scene)?;
+    scene.mapping = None;
+    std::fs::create_dir_all(&options.out).map_err(|e| file_error(&options.out)(e.to_string()))?;
+    progress("capturing the loop (360° camera and phone)");
+    capture_into(&scene, &options.out.join("capture"), options.threads)?;
+    progress("capturing the loop with the camera operator in the picture");
+    capture_into(
+        &operator_scene(&scene),
+        &options.out.join("capture-operator"),
+        options.threads,
+    )?;
+    let captured = open(&options.out)?;
+    let parallelism = Parallelism::with_threads(options.threads);
+    // The ground truth: the room's static geometry, culled to what the loop's ERP frames saw.
+    let sim = Sim::builder(scene.clone())
+        .add_plugins(crate::DefaultPlugins)
+        .build()?;
+    let ground_truth = ground_truth_mesh(sim.resource::<CaptureRig>());
+    let eval = EvalOptions::default();
+    let mut culler = VisibilityCuller::for_mesh(&ground_truth, &eval);
+    progress("culling the ground truth to what the loop saw");
+    for k in 0..captured.erp.len() {
+        let f = captured.erp.read_frame(k)?;
+        let mask = f.label_mask(&[SemanticLabel::Robot as u8]);
+        culler.observe(
+            &DepthFrame {
+                colour: None,
+                ..f.view(mask.as_deref())
+            },
+            &parallelism,
+        );
+    }
+    let volume = TsdfConfig {
+        voxel_size: options.voxel,
+        ..Default::default()
+    };
+    let results_path = options.out.join("results.jsonl");
+    let mut results = read_results(&results_path)?;
+    let done: BTreeSet<Key> = results.iter().map(Fusion::key).collect();
+    let mut jobs: Vec<(Images, Depth, usize, usize)> = Vec::new();
+    let (erp_total, phone_total) = (captured.erp.len(), captured.phone.len());
+    for depth in [Depth::GroundTruth, Depth::KinectV1] {
+        for images in [
+            Images::FourViews,
+            Images::ErpDirect,
+            Images::SixFaces,
+            Images::Phone,
+            Images::OperatorUnfiltered,
+            Images::OperatorFaceDropped,
+            Images::OperatorMasked,
+        ] {
+            let (sizes, total) = if images.is_phone() {
+                (&options.phone_frames, phone_total)
+            } else {
+                (&options.erp_frames, erp_total)
+            };
+            let mut sizes: Vec<usize> = sizes.iter().copied().filter(|&n| n < total).collect();
+            sizes.push(total);
+            for n in sizes {
+                let draws = if n == total { 1 } else { options.draws.max(1) };
+                for draw in 0..draws {
+                    if !done.contains(&(images, depth, n, draw)) {
+                        jobs.push((images, depth, n, draw));
+                    }
+                }
+            }
+        }
+    }
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&results_path)
+        .map_err(|e| file_error(&results_path)(e.to_string()))?;
+    let total_jobs = jobs.len();
+    for (k, (images, depth, n, draw)) in jobs.into_iter().enumerate() {
+        // The same raw frames for every way of fusing a camera's (n, draw) subset.
+        let camera = if images.is_phone() { "phone" } else { "theta" };
+        let total = if images.is_phone() {
+            phone_total
+        } else {
+            erp_total
+        };
+        let mut rng = stream(
+            scene.seed,
+            &format!("study.frames.{camera}"),
+            (n * 1000 + draw) as u64,
+        );
+        let mut frames: Vec<usize> = if n == total {
+            (0..total).collect()
+        } else {
+            sample(&mut rng, total, n).into_vec()
+        };
+        frames.sort_unstable();
+        let (mut fusion, _) = fuse(
+            &captured,
+            images,
+            depth,
+            &frames,
+            volume,
+            scene.seed,
+            &ground_truth,
+            &culler,
+            &parallelism,
+        )?;
+        fusion.draw = draw;
+        progress(&format!(
+            "[{}/{total_jobs}] {} ({}), {n} frames, draw {draw}: F = {:.4}",
+            k + 1,
+            images.label(),
+            depth.label(),
+            fusion.fscore
+        ));
+        let line = serde_json::to_string(&fusion).expect("results serialise");
+        writeln!(file, "{line}").map_err(|e| file_error(&results_path)(e.to_string()))?;
+        file.flush()
+            .map_err(|e| file_error(&results_path)(e.to_string()))?;
+        results.push(fusion);
+    }
+    write_report(options, &results, &captured, culler.visible_fraction())
+}
+
+/// Mean, smallest and largest value over the draws, by raw frames.
+fn curve(
+    results: &[Fusion],
+    images: Images,
+    depth: Depth,
+    value: fn(&Fusion) -> f64,
+) -> Vec<(f64, f64, f64, f64)> {
+    let mut by_n: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+    for r in results
+        .iter()
+        .filter(|r| r.images == images && r.depth == depth)
+    {
+        by_n.entry(r.frames).or_default().push(value(r));
+    }
+    by_n.into_iter()
+        .map(|(n, v)| {
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            let (lo, hi) = v
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(*x), b.max(*x)));
+            (n as f64, mean, lo, hi)
+        })
+        .collect()
+}
+
+/// The fewest raw frames whose mean F-score is within 5 % of the best mean.
+fn frames_needed(points: &[(f64, f64, f64, f64)]) -> Option<(usize, f64)> {
+    let best = points.iter().map(|p| p.1).fold(f64::MIN, f64::max);
+    points
+        .iter()
+        .find(|p| p.1 >= 0.95 * best)
+        .map(|p| (p.0 as usize, best))
+}
+
+fn write_report(
+    options: &StudyOptions,
+    results: &[Fusion],
+    captured: &Captured,
+    visible: f64,
+) -> Result<(), StudyError> {
+    let plots = &options.plots;
+    let rel = |p: &Path| -> String {
+        let base = options.doc.parent().unwrap_or(Path::new(""));
+        p.strip_prefix(base).unwrap_or(p).display().to_string()
+    };
+    let f = |r: &Fusion| r.fscore;
+    let depths = [Depth::GroundTruth, Depth::KinectV1];
+    let cameras = [Images::FourViews, Images::ErpDirect, Images::Phone];
+    let operator = [
+        Images::OperatorUnfiltered,
+        Images::OperatorFaceDropped,
+        Images::OperatorMasked,
+    ];
+    let mut doc = String::new();
+    let w = &mut doc;
+    let _ = writeln!(
+        w,
+        "# Reconstruction study: the thesis's §3.4 with our numbers\n"
+    );
+    let _ = writeln!(
+        w,
+        "Generated by `panofleet recon-study {} --out {} --doc {}` (draws: {}, voxel {:.0} cm); \
+         rerunning it resumes from `{}/results.jsonl` and rewrites this page and its plots.\n",
+        options.scene.display(),
+        options.out.display(),
+        options.doc.display(),
+        options.draws,
+        options.voxel * 100.0,
+        options.out.display()
+    );
+    let _ = writeln!(w, "## Setup\n");
+    let _ = writeln!(
+        w,
+        "- **Room and walk.** The scene is the thesis's 4.4 m × 6.8 m = {:.2} m² conference room (a table, a \
+         sofa, shelves, a pillar, a brick wall). A camera operator walks one loop of 1.55 m radius round the \
+         table in 60 s (thesis: \"walked in a complete circle\"), carrying a 360° camera held in front at \
+         1.5 m (ERP 1920×960 at 8 Hz: {} frames; thesis 484) and a 72° phone pointed at the room (640×480 \
+         at 16 Hz: {} frames; thesis 986). A second walk puts the operator in the 360° camera's picture \
+         (a person-sized body 0.5 m behind it, label `operator`).",
+        thesis::ROOM_AREA,
+        captured.erp.len(),
+        captured.phone.len()
+    );
+    let _ = writeln!(
+        w,
+        "- **Fusion.** Random subsets of the raw frames ({} draws per size, the same frames for every way of \
+         fusing one camera) are fused into a TSDF volume of {:.0} cm voxels (truncation 3 voxels): the ERP \
+         frame through its four 90° views (the thesis's pipeline), the ERP projected spherically, the six \
+         cube faces, or the phone's frames. Depth is the renderer's (ground truth) or has Kinect v1 noise \
+         (σ(z) = 0.0012 + 0.0019 (z − 0.4)² m, lateral noise, quantisation, dropout). Robots are masked.",
+        options.draws,
+        options.voxel * 100.0
+    );
+    let _ = writeln!(
+        w,
+        "- **Score.** The marching-cubes mesh against the room's ground-truth mesh, as Atlas evaluates \
+         (docs/mapping.md): points sampled on both and down-sampled at 2 cm, nearest neighbours both ways, \
+         F-score at 5 cm; the ground truth is culled to what the loop's ERP frames saw ({:.1} % of it).\n",
+        visible * 100.0
+    );
+    // 360° vs perspective.
+    let _ = writeln!(
+        w,
+        "## 360° against perspective at equal numbers of raw frames (Figure 3.6)\n"
+    );
+    for depth in depths {
+        let stem = plots.join(format!(
+            "fscore-vs-frames-{}",
+            match depth {
+                Depth::GroundTruth => "ground-truth",
+                Depth::KinectV1 => "kinect-v1",
+            }
+        ));
+        let chart = LineChart {
+            title: format!("F-score at 5 cm against raw frames ({})", depth.label()),
+            x_axis: "raw frames (ERP captures or phone frames)".into(),
+            y_axis: "F-score".into(),
+            log_x: true,
+            y_range: (0.0, 1.0),
+            series: cameras
+                .iter()
+                .chain([Images::SixFaces].iter())
+                .map(|&i| Series {
+                    name: i.label().into(),
+                    points: curve(results, i, depth, f),
+                    dashed: i == Images::SixFaces,
+                })
+                .collect(),
+        };
+        write_line_chart(&chart, &stem).map_err(|m| file_error(&stem)(m))?;
+        let _ = writeln!(
+            w,
+            "![{}]({})\n",
+            chart.title,
+            rel(&stem.with_extension("png"))
+        );
+        let _ = writeln!(
+            w,
+            "| raw frames | {} |",
+            cameras
+                .iter()
+                .map(|i| i.label())
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        let _ = writeln!(w, "|---|{}", "---|".repeat(cameras.len()));
+        let mut sizes: BTreeSet<usize> = BTreeSet::new();
+        for i in cameras {
+            sizes.extend(curve(results, i, depth, f).iter().map(|p| p.0 as usize));
+        }
+        for n in sizes {
+            let cells: Vec<String> = cameras
+                .iter()
+                .map(|&i| {
+                    curve(results, i, depth, f)
+                        .iter()
+                        .find(|p| p.0 as usize == n)
+                        .map_or("–".into(), |p| {
+                            if p.3 > p.2 {
+                                format!("{:.3} ({:.3}–{:.3})", p.1, p.2, p.3)
+                            } else {
+                                format!("{:.3}", p.1)
+                            }
+                        })
+                })
+                .collect();
+            let _ = writeln!(w, "| {n} | {} |", cells.join(" | "));
+        }
+        let _ = writeln!(
+            w,
+            "\n({}: mean F-score of the draws, their range in brackets.)\n",
+            depth.label()
+        );
+    }
+    // Data needed.
+    let _ = writeln!(w, "## Frames needed for a near-optimal mesh (§3.4.2)\n");
+    let _ = writeln!(
+        w,
+        "The fewest raw frames whose mean F-score is within 5 % of the camera's best, and for the 360° \
+         camera the ERP frames per m² of floor that this is. Thesis: about {} ERP frames or {} perspective \
+         frames, {:.2} ERP frames per m².\n",
+        thesis::ERP_FRAMES_NEEDED,
+        thesis::PERSPECTIVE_FRAMES_NEEDED,
+        thesis::ERP_PER_SQUARE_METRE
+    );
+    let _ = writeln!(
+        w,
+        "| camera | depth | best F-score | frames within 5 % of it | frames per m² |\n|---|---|---|---|---|"
+    );
+    for depth in depths {
+        for i in cameras.iter().chain([Images::SixFaces].iter()) {
+            if let Some((n, best)) = frames_needed(&curve(results, *i, depth, f)) {
+                let _ = writeln!(
+                    w,
+                    "| {} | {} | {best:.3} | {n} | {:.2} |",
+                    i.label(),
+                    depth.label(),
+                    n as f64 / thesis::ROOM_AREA
+                );
+            }
+        }
+    }
+    let _ = writeln!(
+        w,
+        "| thesis (Atlas, RGB) | – | {:.3} | {} ERP / {} perspective | {:.2} |\n",
+        thesis::PEAK_FSCORE,
+        thesis::ERP_FRAMES_NEEDED,
+        thesis::PERSPECTIVE_FRAMES_NEEDED,
+        thesis::ERP_PER_SQUARE_METRE
+    );
+    // Operator.
+    let _ = writeln!(w, "## Camera-operator removal (§3.4.3)\n");
+    let _ = writeln!(
+        w,
+        "The walk with the operator in the 360° camera's picture, fused through the four views: as captured; \
+         with the cube face the operator stands in dropped from every frame (the thesis's filter; here the \
+         `{}` view); and with the operator's pixels masked by their label. Thesis: filtering helps with \
+         little data and hurts with more (the dropped faces also hold the room).\n",
+        ["front", "right", "back", "left"][captured.operator_face.min(3)]
+    );
+    for depth in depths {
+        let stem = plots.join(format!(
+            "operator-{}",
+            match depth {
+                Depth::GroundTruth => "ground-truth",
+                Depth::KinectV1 => "kinect-v1",
+            }
+        ));
+        let chart = LineChart {
+            title: format!("Camera-operator removal ({})", depth.label()),
+            x_axis: "raw ERP frames".into(),
+            y_axis: "F-score".into(),
+            log_x: true,
+            y_range: (0.0, 1.0),
+            series: operator
+                .iter()
+                .map(|&i| Series {
+                    name: i.label().into(),
+                    points: curve(results, i, depth, f),
+                    dashed: false,
+                })
+                .collect(),
+        };
+        write_line_chart(&chart, &stem).map_err(|m| file_error(&stem)(m))?;
+        let _ = writeln!(
+            w,
+            "![{}]({})\n",
+            chart.title,
+            rel(&stem.with_extension("png"))
+        );
+        let _ = writeln!(
+            w,
+            "| raw frames | {} |",
+            operator
+                .iter()
+                .map(|i| i.label())
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        let _ = writeln!(w, "|---|{}", "---|".repeat(operator.len()));
+        let sizes: BTreeSet<usize> = curve(results, Images::OperatorUnfiltered, depth, f)
+            .iter()
+            .map(|p| p.0 as usize)
+            .collect();
+        for n in sizes {
+            let cells: Vec<String> = operator
+                .iter()
+                .map(|&i| {
+                    let c = curve(results, i, depth, f);
+                    c.iter()
+                        .find(|p| p.0 as usize == n)
+                        .map_or("–".into(), |p| format!("{:.3}", p.1))
+                })
+                .collect();
+            let _ = writeln!(w, "| {n} | {} |", cells.join(" | "));
+        }
+        let _ = writeln!(w);
+    }
+    // ERP vs views vs faces.
+    let _ = writeln!(
+        w,
+        "## The ERP fused directly, its four views, its six cube faces\n"
+    );
+    let _ = writeln!(
+        w,
+        "| images | depth | F-score, whole loop | F-score, 20 frames | precision | recall | integration per raw frame | map |\n|---|---|---|---|---|---|---|---|"
+    );
+    for depth in depths {
+        for i in [Images::ErpDirect, Images::FourViews, Images::SixFaces] {
+            let all: Vec<&Fusion> = results
+                .iter()
+                .filter(|r| r.images == i && r.depth == depth)
+                .collect();
+            let Some(full) = all.iter().max_by_key(|r| r.frames) else {
+                continue;
+            };
+            let twenty = curve(results, i, depth, f)
+                .iter()
+                .find(|p| p.0 as usize == 20)
+                .map_or("–".into(), |p| format!("{:.3}", p.1));
+            let ms: f64 = all.iter().map(|r| r.integrate_seconds).sum::<f64>()
+                / all.iter().map(|r| r.frames).sum::<usize>().max(1) as f64
+                * 1e3;
+            let _ = writeln!(
+                w,
+                "| {} | {} | {:.3} | {twenty} | {:.3} | {:.3} | {ms:.1} ms | {:.1} MB |",
+                i.label(),
+                depth.label(),
+                full.fscore,
+                full.precision,
+                full.recall,
+                full.megabytes
+            );
+        }
+    }
+    let _ = writeln!(
+        w,
+        "\n(Integration time per raw frame, averaged over every fusion of that kind, on this project's \
+         2-core machine while other work ran: compare rows, not machines.)\n"
+    );
+    let _ = writeln!(w, "## What these numbers can and cannot say\n");
+    let _ = writeln!(
+        w,
+        "- The thesis reconstructs from **RGB only** (Atlas) and scores against a **real LiDAR scan** (peak \
+         F-score {:.3}); we fuse **depth** (rendered, or with a depth sensor's noise) against the exact \
+         geometry. Our F-scores are therefore much higher and saturate with far fewer frames: they measure \
+         how much of the room a set of frames covers and how well depth fusion recovers it, not how hard it \
+         is to infer geometry from colour. The absolute frame counts cannot be compared with the thesis's; \
+         the **ratios** between cameras (how many more phone frames than ERP frames a given quality needs) \
+         and the **shapes** of the curves can.",
+        thesis::PEAK_FSCORE
+    );
+    let _ = writeln!(
+        w,
+        "- 360° against perspective, and the frames needed, speak to the thesis's claim that an ERP frame is \
+         worth about four perspective frames: coverage per frame is what depth fusion rewards, and that is the \
+         part of the claim these runs test."
+    );
+    let _ = writeln!(
+        w,
+        "- Operator removal: with depth, the operator's body is a foreground surface that fusion averages \
+         away once other frames see past it (and masking by label removes it outright); an RGB method like \
+         Atlas is hurt by the operator differently (wrong colours, occluded views). The effect of dropping a \
+         face — losing that face's view of the room — is the same in both."
+    );
+    let _ = writeln!(
+        w,
+        "- The ERP fused directly needs no cube conversion (the thesis's future work, §3.5) and covers the \
+         poles that four horizontal views miss; with a learned method the comparison would depend on the \
+         network's treatment of ERP distortion, which depth fusion does not have."
+    );
+    write_atomic(&options.doc, |out| out.write_all(doc.as_bytes()))
+        .map_err(|e| file_error(&options.doc)(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fusion(frames: usize, draw: usize, fscore: f64) -> Fusion {
+        Fusion {
+            images: Images::FourViews,
+            depth: Depth::GroundTruth,
+            frames,
+            draw,
+            fused_images: frames * 4,
+            fscore,
+            precision: 1.0,
+            recall: fscore,
+            accuracy: 0.01,
+            completeness: 0.02,
+            integrate_seconds: 0.1,
+            megabytes: 1.0,
+        }
+    }
+
+    #[test]
+    fn curves_average_the_draws_and_frames_needed_is_the_first_within_five_percent() {
+        let r = vec![
+            fusion(5, 0, 0.5),
+            fusion(5, 1, 0.7),
+            fusion(20, 0, 0.93),
+            fusion(20, 1, 0.95),
+            fusion(100, 0, 0.99),
+        ];
+        let c = curve(&r, Images::FourViews, Depth::GroundTruth, |f| f.fscore);
+        assert_eq!(c.len(), 3);
+        assert!((c[0].1 - 0.6).abs() < 1e-12 && c[0].2 == 0.5 && c[0].3 == 0.7);
+        // 0.94 ≥ 0.95 · 0.99 = 0.9405? No: 0.94 < 0.9405, so 100 frames.
+        assert_eq!(frames_needed(&c), Some((100, 0.99)));
+        let r2 = vec![fusion(5, 0, 0.96), fusion(100, 0, 0.99)];
+        let c2 = curve(&r2, Images::FourViews, Depth::GroundTruth, |f| f.fscore);
+        assert_eq!(frames_needed(&c2), Some((5, 0.99)));
+        assert!(curve(&r, Images::Phone, Depth::GroundTruth, |f| f.fscore).is_empty());
+    }
+}

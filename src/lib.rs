@@ -19,6 +19,7 @@ pub mod study;
 pub use panofleet_capture as capture;
 pub use panofleet_dcc as dcc;
 pub use panofleet_engine as engine;
+pub use panofleet_explore as explore;
 pub use panofleet_mapping as mapping;
 pub use panofleet_systems as systems;
 pub use panofleet_thetaimu as thetaimu;
@@ -82,6 +83,7 @@ pub fn builtin_policies() -> Vec<Box<dyn PolicyFactory>> {
 /// | [`BuiltinPolicies`] | the policies scenes can name |
 /// | [`CapturePlugin`](panofleet_capture::CapturePlugin) | the scene's 360° and perspective cameras (Sense360) |
 /// | [`MappingPlugin`](panofleet_mapping::MappingPlugin) | the scene's `mapping`: captured frames into TSDF maps (Map) |
+/// | [`ExplorePlugin`](panofleet_explore::ExplorePlugin) | the scene's `mission: Explore(...)`: goals from the shared map, coverage (Record) |
 pub struct DefaultPlugins;
 
 impl PluginGroup for DefaultPlugins {
@@ -90,6 +92,7 @@ impl PluginGroup for DefaultPlugins {
         v.push(Box::new(BuiltinPolicies));
         v.push(Box::new(panofleet_capture::CapturePlugin));
         v.push(Box::new(panofleet_mapping::MappingPlugin));
+        v.push(Box::new(panofleet_explore::ExplorePlugin));
         v
     }
 }

@@ -40,6 +40,8 @@ pub struct EpisodeStats {
     pub arrived_at: Option<u32>,
     /// Sum of rewards received this episode.
     pub reward: f32,
+    /// Times the agent stepped onto its goal (with lifelong goals: the goals it reached).
+    pub goals_reached: u32,
 }
 
 /// A robot's body: a disc of `radius` and `height`, both in metres.

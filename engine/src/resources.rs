@@ -100,10 +100,25 @@ impl Default for RewardTable {
 /// Episode rules.
 #[derive(Resource, Clone, Copy, Debug, PartialEq)]
 pub struct EpisodeConfig {
-    /// The episode ends after this many ticks if not solved.
+    /// The episode ends after this many ticks at the latest.
     pub max_steps: u32,
+    /// What else ends it.
+    pub end: EpisodeEnd,
     /// The reward of each kind of step (thesis Table 2.1 unless the scene sets its own).
     pub rewards: RewardTable,
+}
+
+/// What ends an episode before its tick budget (`max_steps`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum EpisodeEnd {
+    /// All agents standing on their goals at once (one-shot MAPF).
+    #[default]
+    AllOnGoals,
+    /// Nothing: the episode runs its whole budget (lifelong goals).
+    TickBudget,
+    /// The share of the building's surface the fleet's map covers reaching this fraction
+    /// (an exploration mission decides it; see docs/fleet.md).
+    Coverage(f64),
 }
 
 /// Where the episode stands.
@@ -115,6 +130,9 @@ pub struct EpisodeState {
     pub done: bool,
     /// True when all agents stood on their goals at once.
     pub solved: bool,
+    /// True once the episode's own end (`EpisodeEnd::Coverage`) was reached, set by the plugin
+    /// that measures it.
+    pub target_reached: bool,
 }
 
 /// Simulated time.

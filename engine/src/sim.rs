@@ -439,6 +439,7 @@ impl SimBuilder {
         w.insert_resource(world_cfg);
         w.insert_resource(EpisodeConfig {
             max_steps: scene.max_steps,
+            end: scene.end,
             rewards: scene.rewards,
         });
         w.insert_resource(EpisodeState::default());

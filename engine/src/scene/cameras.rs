@@ -91,6 +91,9 @@ mod spec_defaults {
 pub enum CameraMount {
     /// The agent with this index (scene order); the camera moves with it.
     Agent(u32),
+    /// One camera like this on every agent, named `<name>-<agent id, 3 digits>` (a fleet
+    /// whose size a command chooses, e.g. `panofleet explore --robots 1,2,4`).
+    EveryAgent,
     /// A fixed stand (tripod) at (x, y) metres, facing `heading_deg` (counter-clockwise
     /// from +x).
     Stand {
@@ -508,6 +511,8 @@ impl CameraSpec {
                 }
                 (Some(a), None, None)
             }
+            // Expanded into one Agent camera per agent by `resolve_cameras`.
+            CameraMount::EveryAgent => (None, None, None),
             CameraMount::Stand { x, y, heading_deg } => {
                 let p = Vec2::new(x, y);
                 let cell = world.cell_at(p);
@@ -645,15 +650,32 @@ pub fn resolve_cameras(
 ) -> Result<Vec<CameraSetup>, SceneError> {
     let mut out: Vec<CameraSetup> = Vec::new();
     for (i, spec) in scene.cameras.iter().enumerate() {
-        let setup = spec.resolve(i, scene, agents, map, world)?;
-        if let Some(j) = out.iter().position(|o| o.name == setup.name) {
-            return Err(scene.error(
-                &format!("cameras[{i}].name"),
-                format!("cameras {j} and {i} are both named {:?}", setup.name.0),
-                "give every camera its own name",
-            ));
+        let mut push = |mut setup: CameraSetup| {
+            if let Some(j) = out.iter().position(|o| o.name == setup.name) {
+                return Err(scene.error(
+                    &format!("cameras[{i}].name"),
+                    format!("cameras {j} and {i} are both named {:?}", setup.name.0),
+                    "give every camera its own name",
+                ));
+            }
+            // Ids are positions in the expanded list (one per camera entity).
+            setup.id = CameraId(out.len() as u32);
+            out.push(setup);
+            Ok(())
+        };
+        if matches!(spec.mount, CameraMount::EveryAgent) {
+            let base = spec.name.clone().unwrap_or_else(|| format!("cam{i}"));
+            for a in 0..agents as u32 {
+                let one = CameraSpec {
+                    name: Some(format!("{base}-{a:03}")),
+                    mount: CameraMount::Agent(a),
+                    ..spec.clone()
+                };
+                push(one.resolve(i, scene, agents, map, world)?)?;
+            }
+        } else {
+            push(spec.resolve(i, scene, agents, map, world)?)?;
         }
-        out.push(setup);
     }
     Ok(out)
 }

@@ -106,6 +106,8 @@ impl Scene {
             policy,
             rewards: RewardTable::default(),
             max_steps: 256,
+            end: Default::default(),
+            mission: None,
             robot: Default::default(),
             cell_size: 1.0,
             tick_seconds: 1.0,

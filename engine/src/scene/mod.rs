@@ -7,6 +7,7 @@ pub mod imus;
 mod load;
 mod locate;
 pub mod mapping;
+pub mod mission;
 mod model;
 mod validate;
 
@@ -21,6 +22,7 @@ pub use locate::{PathSegment, line_col, locate, parse_path};
 pub use mapping::{
     DepthSensor, DepthSpec, FusedImages, MapSharing, MappingSpec, PoseSpec, validate_mapping,
 };
+pub use mission::{ExplorePlanner, ExploreSpec, MissionSpec, validate_mission};
 pub use model::{
     AgentSpec, AgentsSpec, MapSpec, ObstacleSpec, PhysicsSpec, PolicySpec, RobotSpec, Scene,
     SceneSource, WallSpec,

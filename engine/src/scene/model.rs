@@ -8,7 +8,7 @@ use serde::{Deserialize, Deserializer};
 use crate::components::Material;
 use crate::fov::Fov;
 use crate::grid::{Cell, GridMap};
-use crate::resources::{Boundary, RewardTable, RobotModel};
+use crate::resources::{Boundary, EpisodeEnd, RewardTable, RobotModel};
 
 /// A scenario: everything needed to build a world and run an episode.
 #[derive(Clone, Debug, Deserialize)]
@@ -39,6 +39,14 @@ pub struct Scene {
     /// Episode length limit, ticks.
     #[serde(default = "defaults::max_steps")]
     pub max_steps: u32,
+    /// What else ends the episode: `AllOnGoals` (default), `TickBudget` (lifelong goals run
+    /// their whole budget) or `Coverage(0.95)` (an exploration mission's coverage target).
+    #[serde(default)]
+    pub end: EpisodeEnd,
+    /// What the fleet is for beyond its scene goals, e.g. `Explore(planner: Frontier)`
+    /// (docs/fleet.md).
+    #[serde(default)]
+    pub mission: Option<super::MissionSpec>,
     /// Robot body and motion.
     #[serde(default)]
     pub robot: RobotSpec,

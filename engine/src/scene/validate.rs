@@ -16,7 +16,8 @@ impl Scene {
         self.validate_rewards()?;
         super::validate_imus(self)?;
         super::validate_cameras(self)?;
-        super::validate_mapping(self)
+        super::validate_mapping(self)?;
+        super::validate_mission(self)
     }
 
     /// Episode length.

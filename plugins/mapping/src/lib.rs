@@ -21,6 +21,7 @@ use std::time::Instant;
 
 use bevy_ecs::prelude::*;
 use panofleet_capture::{CaptureOutbox, CaptureRig, CapturedFrame, FrameKind};
+use panofleet_engine::camera::{CameraId, CameraName};
 use panofleet_engine::prelude::*;
 use panofleet_engine::scene::{
     DepthSensor, DepthSpec, FusedImages, MapSharing, MappingSpec, PoseSpec,
@@ -236,6 +237,25 @@ impl Plugin for MappingPlugin {
                 plugin: self.name().into(),
                 message: "mapping needs the capture plugin (it fuses what the cameras capture); add CapturePlugin before MappingPlugin".into(),
             });
+        }
+        let mut maps = maps;
+        if let Some(names) = sim.scene().mapping.as_ref().and_then(|m| m.cameras.clone()) {
+            // A name selects that camera, or every camera it expands to (`<name>-<agent>`).
+            let world = sim.world_mut();
+            let selected = world
+                .query::<(&CameraId, &CameraName)>()
+                .iter(world)
+                .filter(|(_, n)| {
+                    names.iter().any(|s| {
+                        n.0 == *s
+                            || n.0
+                                .strip_prefix(s.as_str())
+                                .is_some_and(|r| r.starts_with('-'))
+                    })
+                })
+                .map(|(id, _)| id.0)
+                .collect();
+            maps.cameras = Some(selected);
         }
         sim.insert_resource(maps);
         sim.add_systems(SimSystems::Map, fuse_captures);

@@ -13,7 +13,7 @@ pub use comparison::{
     EpisodeKey, EpisodeRecord, FovAverage, GroupKey, GroupSummary, STEP_TIME_FLOOR_US,
     fov_averages, summarize_groups,
 };
-pub use trajectory::{TrajectoryLog, TrajectoryStep};
+pub use trajectory::{TrajectoryLog, TrajectoryStep, record_trajectory};
 
 use crate::communication::CommunicationLog;
 

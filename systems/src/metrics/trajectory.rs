@@ -63,7 +63,8 @@ impl TrajectoryLog {
     }
 }
 
-pub(crate) fn record_trajectory(
+/// Record: appends the tick (positions, poses, actions, rewards, reverts) to [`TrajectoryLog`].
+pub fn record_trajectory(
     state: Res<EpisodeState>,
     outcome: Res<StepOutcome>,
     actions: Res<Actions>,

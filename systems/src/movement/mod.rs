@@ -95,6 +95,9 @@ pub fn step_agents(
             if stats.arrived_at.is_none() {
                 stats.arrived_at = Some(tick);
             }
+            if pos.0 != next {
+                stats.goals_reached += 1;
+            }
         } else {
             stats.arrived_at = None;
         }
@@ -107,7 +110,12 @@ pub fn step_agents(
     outcome.reverted.clone_from(&result.reverted);
     state.tick = tick;
     state.solved = result.all_on_goal;
-    state.done = result.all_on_goal || tick >= config.max_steps;
+    let ended = match config.end {
+        EpisodeEnd::AllOnGoals => result.all_on_goal,
+        EpisodeEnd::TickBudget => false,
+        EpisodeEnd::Coverage(_) => state.target_reached,
+    };
+    state.done = ended || tick >= config.max_steps;
 }
 
 /// Plans each robot's continuous motion from its pose to its (new) cell's centre; the pose

@@ -8,6 +8,7 @@ mod cli_run;
 mod dcc_parity;
 mod dcc_runtime;
 mod determinism;
+mod explore;
 mod golden_env;
 mod golden_observations;
 mod imu_simulation;

@@ -1,0 +1,350 @@
+//! Who goes where next. Three planners assign goals to the robots that need one:
+//!
+//! - **Frontier** (Yamauchi 1997, with Burgard et al. 2005's coordination): frontier clusters of
+//!   the explored grid, each robot to the cheapest cluster by path length, clusters another
+//!   robot already heads for left to it while others remain, and a penalty for targets near
+//!   other robots' goals that keeps the fleet apart.
+//! - **Viewpoints**: known-free cells on a lattice, each scored by the unknown cells its 360°
+//!   camera would see (rays cast over the explored grid), assigned greedily by gain over path
+//!   cost.
+//! - **Sweep**: a boustrophedon over the floor plan's free cells reachable from the dock, cut
+//!   into one contiguous stretch per robot (needs no map).
+//!
+//! Path costs come from the goal-distance tables (4-connected, the planner's grid). Goals are
+//! kept distinct (LaCAM needs that): a taken cell moves the goal to the nearest free one.
+
+use std::collections::BTreeSet;
+
+use panofleet_engine::distance::{DistanceTables, UNREACHABLE};
+use panofleet_engine::prelude::*;
+
+use crate::explored::{CellKnowledge, ExploredGrid, Frontier};
+
+/// Cells within this distance of another robot's goal are penalised (Frontier), cells.
+pub const SEPARATION: i32 = 6;
+/// Path cells one cell of separation is worth.
+const SEPARATION_WEIGHT: f64 = 2.0;
+
+/// A robot's situation when goals are handed out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Robot {
+    /// Agent id.
+    pub id: u32,
+    /// Where it stands.
+    pub cell: Cell,
+    /// Its goal now.
+    pub goal: Cell,
+    /// Whether it needs a new goal.
+    pub needs_goal: bool,
+}
+
+/// The nearest free cell of `map` to `target` (breadth-first) that is not in `taken`.
+pub fn nearest_untaken(map: &GridMap, target: Cell, taken: &BTreeSet<Cell>) -> Option<Cell> {
+    if !map.contains(target) {
+        return None;
+    }
+    let mut seen = vec![false; map.len()];
+    let mut queue = std::collections::VecDeque::from([target]);
+    seen[map.index(target)] = true;
+    while let Some(c) = queue.pop_front() {
+        if !map.is_blocked(c) && !taken.contains(&c) {
+            return Some(c);
+        }
+        for a in [Action::Up, Action::Down, Action::Left, Action::Right] {
+            let n = c.step(a);
+            if map.contains(n) && !seen[map.index(n)] {
+                seen[map.index(n)] = true;
+                queue.push_back(n);
+            }
+        }
+    }
+    None
+}
+
+fn chebyshev(a: Cell, b: Cell) -> i32 {
+    (a.row - b.row).abs().max((a.col - b.col).abs())
+}
+
+/// Frontier assignment: returns the new goal of each robot that needs one (in `robots`'
+/// order), `None` when nothing is left to explore for it.
+pub fn assign_frontiers(
+    robots: &[Robot],
+    frontiers: &[Frontier],
+    map: &GridMap,
+    grid_version: u64,
+    tables: &mut DistanceTables,
+) -> Vec<(u32, Option<Cell>)> {
+    let mut goals: Vec<Cell> = robots
+        .iter()
+        .filter(|r| !r.needs_goal)
+        .map(|r| r.goal)
+        .collect();
+    // Clusters already targeted by a robot that keeps its goal.
+    let mut claimed: BTreeSet<usize> = frontiers
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| f.cells.iter().any(|c| goals.contains(c)))
+        .map(|(i, _)| i)
+        .collect();
+    let mut out = Vec::new();
+    for r in robots.iter().filter(|r| r.needs_goal) {
+        let mut best: Option<(f64, usize, Cell)> = None;
+        for pass in 0..2 {
+            for (i, f) in frontiers.iter().enumerate() {
+                if pass == 0 && claimed.contains(&i) {
+                    continue;
+                }
+                let target = f.target;
+                if map.is_blocked(target) {
+                    continue;
+                }
+                let d = tables.get_or_compute(map, grid_version, target).get(r.cell);
+                if d == UNREACHABLE {
+                    continue;
+                }
+                let crowd: i32 = goals
+                    .iter()
+                    .map(|g| (SEPARATION - chebyshev(*g, target)).max(0))
+                    .sum();
+                let score = d as f64 + SEPARATION_WEIGHT * crowd as f64 - (f.size() as f64).ln();
+                if best.is_none_or(|b| score < b.0) {
+                    best = Some((score, i, target));
+                }
+            }
+            if best.is_some() {
+                break;
+            }
+        }
+        let goal = best.and_then(|(_, i, target)| {
+            claimed.insert(i);
+            let taken: BTreeSet<Cell> = goals.iter().copied().collect();
+            nearest_untaken(map, target, &taken)
+        });
+        if let Some(g) = goal {
+            goals.push(g);
+        }
+        out.push((r.id, goal));
+    }
+    out
+}
+
+/// Rays cast from a viewpoint over the explored grid.
+const AZIMUTHS: usize = 72;
+
+/// Unknown cells a 360° camera standing in `cell` would look into: along each of
+/// [`AZIMUTHS`] rays over the explored grid, the distinct unknown cells before the first
+/// occupied one, up to `range` cells away (the information gain of next-best-view planners,
+/// in the grid the fleet has projected from its map: observed cells, free or occupied, give
+/// nothing; an unseen wall hides what lies behind it once it is seen).
+pub fn viewpoint_gain(explored: &ExploredGrid, cell: Cell, range: f32) -> u32 {
+    let (h, w) = (explored.height() as i32, explored.width() as i32);
+    let mut seen = BTreeSet::new();
+    let (r0, c0) = (cell.row as f32 + 0.5, cell.col as f32 + 0.5);
+    for a in 0..AZIMUTHS {
+        let (dy, dx) = (std::f32::consts::TAU * a as f32 / AZIMUTHS as f32).sin_cos();
+        let mut t = 0.5;
+        while t < range {
+            let (r, c) = ((r0 + dy * t).floor() as i32, (c0 + dx * t).floor() as i32);
+            if r < 0 || c < 0 || r >= h || c >= w {
+                break;
+            }
+            let here = Cell::new(r, c);
+            match explored.knowledge(here) {
+                CellKnowledge::Occupied => break,
+                CellKnowledge::Unknown => {
+                    seen.insert(here);
+                }
+                CellKnowledge::Free => {}
+            }
+            t += 0.5;
+        }
+    }
+    seen.len() as u32
+}
+
+/// Viewpoint assignment: candidates on every `stride`-th known-free cell and on every
+/// frontier cell (however small its cluster), not yet `visited`,
+/// scored by [`viewpoint_gain`] within `range` cells over path cost; a robot's goal is the
+/// best candidate not within [`SEPARATION`] of another robot's goal (`None` when no candidate
+/// sees anything new). A visited viewpoint is never chosen again: the 2D gain cannot tell
+/// what the camera could not see from there in 3D (behind low furniture), and choosing it
+/// again would hold the robot where it stands.
+#[allow(clippy::too_many_arguments)]
+pub fn assign_viewpoints(
+    robots: &[Robot],
+    explored: &ExploredGrid,
+    visited: &BTreeSet<Cell>,
+    range: f32,
+    stride: u32,
+    map: &GridMap,
+    grid_version: u64,
+    tables: &mut DistanceTables,
+) -> Vec<(u32, Option<Cell>)> {
+    let mut goals: Vec<Cell> = robots
+        .iter()
+        .filter(|r| !r.needs_goal)
+        .map(|r| r.goal)
+        .collect();
+    let s = stride.max(1) as i32;
+    let lattice = (0..explored.height() as i32)
+        .filter(|r| r % s == 0)
+        .flat_map(|r| {
+            (0..explored.width() as i32)
+                .filter(move |c| c % s == 0)
+                .map(move |c| Cell::new(r, c))
+        });
+    let mut cells: BTreeSet<Cell> = lattice.collect();
+    cells.extend(explored.frontiers(1).into_iter().flat_map(|f| f.cells));
+    let candidates: Vec<(Cell, u32)> = cells
+        .into_iter()
+        .filter(|c| {
+            explored.knowledge(*c) == CellKnowledge::Free
+                && !map.is_blocked(*c)
+                && !visited.contains(c)
+        })
+        .filter_map(|c| {
+            let g = viewpoint_gain(explored, c, range);
+            (g > 0).then_some((c, g))
+        })
+        .collect();
+    let mut out = Vec::new();
+    for r in robots.iter().filter(|r| r.needs_goal) {
+        let mut best: Option<(f64, Cell)> = None;
+        for &(c, gain) in &candidates {
+            if goals.iter().any(|g| chebyshev(*g, c) < SEPARATION) {
+                continue;
+            }
+            let d = tables.get_or_compute(map, grid_version, c).get(r.cell);
+            if d == UNREACHABLE {
+                continue;
+            }
+            let score = gain as f64 / (8.0 + d as f64);
+            if best.is_none_or(|b| score > b.0) {
+                best = Some((score, c));
+            }
+        }
+        let goal = best.and_then(|(_, c)| {
+            let taken: BTreeSet<Cell> = goals.iter().copied().collect();
+            nearest_untaken(map, c, &taken)
+        });
+        if let Some(g) = goal {
+            goals.push(g);
+        }
+        out.push((r.id, goal));
+    }
+    out
+}
+
+/// A boustrophedon over the free cells of `map` reachable from `dock`: every `spacing`-th
+/// row, left to right then right to left, cut into `robots` contiguous stretches of about
+/// equal length (one per robot, in id order).
+pub fn sweep_routes(map: &GridMap, dock: Cell, spacing: u32, robots: usize) -> Vec<Vec<Cell>> {
+    let (component, _) = map.components();
+    let home = component[map.index(dock)];
+    let s = spacing.max(1) as i32;
+    let mut order = Vec::new();
+    let first = (dock.row % s + s) % s;
+    for (k, r) in (first..map.height() as i32).step_by(s as usize).enumerate() {
+        let mut row: Vec<Cell> = (0..map.width() as i32)
+            .map(|c| Cell::new(r, c))
+            .filter(|c| !map.is_blocked(*c) && component[map.index(*c)] == home)
+            .collect();
+        // Waypoints every `spacing` cells along the row (and its last cell).
+        let mut picked: Vec<Cell> = row.iter().copied().step_by(s as usize).collect();
+        if let (Some(l), Some(p)) = (row.last(), picked.last())
+            && l != p
+        {
+            picked.push(*l);
+        }
+        if k % 2 == 1 {
+            picked.reverse();
+        }
+        row.clear();
+        order.extend(picked);
+    }
+    let n = robots.max(1);
+    let per = order.len().div_ceil(n).max(1);
+    (0..n)
+        .map(|i| order.iter().skip(i * per).take(per).copied().collect())
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use panofleet_engine::map::Origin;
+    use panofleet_engine::map::parse_ascii_rows;
+
+    fn map(rows: &[&str]) -> GridMap {
+        let rows: Vec<String> = rows.iter().map(|s| s.to_string()).collect();
+        parse_ascii_rows(&rows, &Origin::Code, 1, 1).unwrap()
+    }
+
+    fn frontier(cells: &[(i32, i32)]) -> Frontier {
+        let cells: Vec<Cell> = cells.iter().map(|&(r, c)| Cell::new(r, c)).collect();
+        Frontier {
+            target: cells[0],
+            cells,
+        }
+    }
+
+    #[test]
+    fn robots_go_to_the_nearest_frontier_and_do_not_share_one_while_another_is_left() {
+        let m = map(&["..........", "..........", ".........."]);
+        let left = frontier(&[(1, 0)]);
+        let right = frontier(&[(1, 9)]);
+        let robots = [
+            Robot {
+                id: 0,
+                cell: Cell::new(1, 2),
+                goal: Cell::new(1, 2),
+                needs_goal: true,
+            },
+            Robot {
+                id: 1,
+                cell: Cell::new(1, 3),
+                goal: Cell::new(1, 3),
+                needs_goal: true,
+            },
+        ];
+        let mut tables = DistanceTables::default();
+        let a = assign_frontiers(&robots, &[left.clone(), right.clone()], &m, 1, &mut tables);
+        assert_eq!(
+            a,
+            vec![(0, Some(Cell::new(1, 0))), (1, Some(Cell::new(1, 9)))]
+        );
+        // With one frontier for two robots, both go there, to distinct cells.
+        let a = assign_frontiers(&robots, &[left], &m, 1, &mut tables);
+        assert_eq!(a[0].1, Some(Cell::new(1, 0)));
+        let g1 = a[1].1.unwrap();
+        assert_ne!(g1, Cell::new(1, 0));
+        assert!(chebyshev(g1, Cell::new(1, 0)) <= 1);
+        // Nothing to explore: no goal.
+        assert_eq!(
+            assign_frontiers(&robots[..1], &[], &m, 1, &mut tables),
+            vec![(0, None)]
+        );
+    }
+
+    #[test]
+    fn a_sweep_visits_every_spaced_row_in_a_snake_split_among_robots() {
+        let m = map(&[".....", ".@@@.", ".....", ".....", "....."]);
+        let routes = sweep_routes(&m, Cell::new(0, 0), 2, 2);
+        let all: Vec<Cell> = routes.concat();
+        assert_eq!(
+            all,
+            vec![
+                Cell::new(0, 0),
+                Cell::new(0, 2),
+                Cell::new(0, 4),
+                Cell::new(2, 4),
+                Cell::new(2, 2),
+                Cell::new(2, 0),
+                Cell::new(4, 0),
+                Cell::new(4, 2),
+                Cell::new(4, 4),
+            ]
+        );
+        assert_eq!((routes[0].len(), routes[1].len()), (5, 4));
+    }
+}

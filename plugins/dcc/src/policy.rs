@@ -168,6 +168,12 @@ impl PolicyFactory for DccPolicy {
             shield.ordering.check().map_err(|(message, fix)| {
                 PolicyRefusal::new(format!("Dcc(shield: Pibt(...)): {message}"), fix)
             })?;
+            if shield.patience == Some(0) {
+                return Err(PolicyRefusal::new(
+                    "Dcc(shield: Pibt(patience: 0)) would never let the network choose",
+                    "write a patience of at least 1 tick (e.g. `patience: 4`), or leave it out for CS-PIBT as published",
+                ));
+            }
         }
         if !(0.0..=1.0).contains(&settings.epsilon) {
             return Err(PolicyRefusal::new(

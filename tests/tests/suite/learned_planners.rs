@@ -60,6 +60,7 @@ fn a_shielded_network_never_collides_and_counts_its_overrides() {
         "Pibt",
         "Pibt(swap: true)",
         "Pibt(ordering: Sampled(temperature: 1.0))",
+        "Pibt(swap: true, patience: 4)",
     ] {
         let policy = format!("Dcc(weights: {}, shield: {shield})", weights(fov));
         let (sim, s, starts) = run(scene(fov, &policy, 40, 48), 1);
@@ -77,6 +78,12 @@ fn a_shielded_network_never_collides_and_counts_its_overrides() {
             (stats.decisions, stats.overrides)
         );
         assert!(s.comm_pairs > 0, "{shield}: the network still communicates");
+        assert_eq!(s.shield_impatient, stats.impatient);
+        assert_eq!(
+            stats.impatient > 0,
+            shield.contains("patience"),
+            "{shield}: agents that stall in the crowd run out of patience only with one: {stats:?}"
+        );
     }
 }
 
@@ -148,6 +155,8 @@ fn shield_and_guide_settings_are_checked_with_the_fix() {
         "Dcc(weights: {w}, shield: Pibt(ordering: Sampled(temperature: 0.0)))"
     ));
     assert!(m.contains("temperature") && m.contains("Sorted"), "{m}");
+    let m = refused(&format!("Dcc(weights: {w}, shield: Pibt(patience: 0))"));
+    assert!(m.contains("patience") && m.contains("at least 1"), "{m}");
     let m = refused(&format!("Lacam(guide: Dcc(weights: {w}, nodes: 0))"));
     assert!(m.contains("nodes"), "{m}");
     let m = refused("Lacam(guide: Dcc(weights: \"no/such/file.safetensors\"))");

@@ -11,7 +11,7 @@ use bevy_ecs::system::ScheduleSystem;
 
 use crate::components::*;
 use crate::fov::Fov;
-use crate::grid::{Action, Cell};
+use crate::grid::{Action, Cell, GridMap};
 use crate::motion::MotionSegment;
 use crate::resources::*;
 use crate::scene::{Instance, ObstacleSpec, PolicySpec, Scene, SceneError};
@@ -391,49 +391,7 @@ impl SimBuilder {
             rows: instance.map.height(),
             room_height: scene.room_height,
         };
-        let wall_height = scene.walls.height.unwrap_or(scene.room_height);
-        let mut obstacles: Vec<Obstacle> = instance
-            .map
-            .blocked()
-            .iter()
-            .enumerate()
-            .filter(|(_, b)| **b)
-            .map(|(i, _)| Obstacle {
-                shape: ObstacleShape::Cell(instance.map.cell(i)),
-                height: wall_height,
-                material: scene.walls.material.clone(),
-            })
-            .collect();
-        for o in &scene.obstacles {
-            obstacles.push(match o {
-                ObstacleSpec::Box {
-                    min,
-                    max,
-                    height,
-                    material,
-                } => Obstacle {
-                    shape: ObstacleShape::Box {
-                        min: glam::Vec2::new(min.0, min.1),
-                        max: glam::Vec2::new(max.0, max.1),
-                    },
-                    height: *height,
-                    material: material.clone(),
-                },
-                ObstacleSpec::Circle {
-                    center,
-                    radius,
-                    height,
-                    material,
-                } => Obstacle {
-                    shape: ObstacleShape::Circle {
-                        center: glam::Vec2::new(center.0, center.1),
-                        radius: *radius,
-                    },
-                    height: *height,
-                    material: material.clone(),
-                },
-            });
-        }
+        let obstacles = scene_obstacles(scene, instance);
         let w = &mut self.world;
         w.insert_resource(ObstacleEpoch::default());
         w.insert_resource(world_cfg);
@@ -658,4 +616,69 @@ impl Fnv {
     fn i32(&mut self, v: i32) {
         self.u64(v as u32 as u64);
     }
+}
+
+/// The obstacles of a scene as the simulation spawns them: every blocked cell of the
+/// instance's map as a wall, then the scene's obstacles in metres.
+pub fn scene_obstacles(scene: &Scene, instance: &Instance) -> Vec<Obstacle> {
+    let wall_height = scene.walls.height.unwrap_or(scene.room_height);
+    let mut obstacles: Vec<Obstacle> = instance
+        .map
+        .blocked()
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| **b)
+        .map(|(i, _)| Obstacle {
+            shape: ObstacleShape::Cell(instance.map.cell(i)),
+            height: wall_height,
+            material: scene.walls.material.clone(),
+        })
+        .collect();
+    for o in &scene.obstacles {
+        obstacles.push(match o {
+            ObstacleSpec::Box {
+                min,
+                max,
+                height,
+                material,
+            } => Obstacle {
+                shape: ObstacleShape::Box {
+                    min: glam::Vec2::new(min.0, min.1),
+                    max: glam::Vec2::new(max.0, max.1),
+                },
+                height: *height,
+                material: material.clone(),
+            },
+            ObstacleSpec::Circle {
+                center,
+                radius,
+                height,
+                material,
+            } => Obstacle {
+                shape: ObstacleShape::Circle {
+                    center: glam::Vec2::new(center.0, center.1),
+                    radius: *radius,
+                },
+                height: *height,
+                material: material.clone(),
+            },
+        });
+    }
+    obstacles
+}
+
+/// The occupancy grid a simulation of `scene` starts with (the map's blocked cells and the
+/// obstacles in metres rasterised), without building one.
+pub fn floor_plan(scene: &Scene, instance: &Instance) -> GridMap {
+    let world = WorldConfig {
+        cell_size: scene.cell_size,
+        rows: instance.map.height(),
+        room_height: scene.room_height,
+    };
+    crate::sync::rasterize(
+        instance.map.height(),
+        instance.map.width(),
+        &world,
+        scene_obstacles(scene, instance).iter(),
+    )
 }

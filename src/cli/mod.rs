@@ -4,6 +4,7 @@
 mod bench;
 mod capture;
 mod eval;
+mod explore;
 mod fuse;
 mod inspect;
 mod merge;
@@ -57,6 +58,10 @@ enum Command {
     /// Run (or resume) the thesis's reconstruction study (§3.4: 360° vs perspective, frames
     /// needed, operator removal, ERP vs views vs faces) and write its document with plots.
     ReconStudy(recon_study::ReconStudyArgs),
+    /// Explore a building with fleets of several sizes (planners, MAPF policies) and write
+    /// coverage against time, speed-up, F-score, collisions and bytes sent (resumable);
+    /// `--doc` writes the study's document, `--render run.gif` draws one run.
+    Explore(explore::ExploreArgs),
 }
 
 /// A failure of a subcommand, printed as one message.
@@ -125,5 +130,6 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Fuse(args) => fuse::run(args),
         Command::Eval(args) => eval::run(args),
         Command::ReconStudy(args) => recon_study::run(args),
+        Command::Explore(args) => explore::run(args),
     }
 }

@@ -144,6 +144,8 @@ pub struct CapturedFrame {
 pub struct CaptureOutbox {
     /// The frames, by time then camera id.
     pub frames: Vec<CapturedFrame>,
+    /// Wall time spent capturing since the run began, seconds (not deterministic).
+    pub seconds: f64,
 }
 
 /// Spawns the scene's cameras and captures on schedule.
@@ -267,6 +269,7 @@ pub fn capture_frames(
         Option<&OrbitPath>,
     )>,
 ) {
+    let started = std::time::Instant::now();
     outbox.frames.clear();
     let (all_obstacles, epoch, mut seen) = obstacles;
     if *seen != Some(epoch.0) {
@@ -424,6 +427,7 @@ pub fn capture_frames(
         }
         outbox.frames.push(frame);
     }
+    outbox.seconds += started.elapsed().as_secs_f64();
 }
 
 /// The operator's torso and head as vertical cylinders, placed relative to the camera.

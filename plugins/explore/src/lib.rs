@@ -16,6 +16,7 @@
 
 pub mod coverage;
 pub mod explored;
+pub mod picture;
 pub mod planners;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -74,6 +75,9 @@ pub struct Exploration {
     /// The tick at which the planner had nothing left to assign (the building is explored
     /// as far as the map tells).
     pub exhausted_at: Option<u32>,
+    /// Wall time spent in the planner and the coverage measurements, seconds (not
+    /// deterministic).
+    pub seconds: f64,
     /// Sweep routes (Sweep planner), one per robot, and how far along each robot is.
     routes: Vec<Vec<Cell>>,
     route_next: Vec<usize>,
@@ -205,6 +209,7 @@ impl Plugin for ExplorePlugin {
             goals_given: 0,
             reassignments: 0,
             exhausted_at: None,
+            seconds: 0.0,
             route_next: vec![0; routes.len()],
             routes,
             visited: BTreeSet::new(),
@@ -236,6 +241,7 @@ pub fn explore(
     mut tables: ResMut<DistanceTables>,
     mut agents: Query<(&AgentId, &GridPos, &mut Goal, &EpisodeStats)>,
 ) {
+    let started = std::time::Instant::now();
     let ex = &mut *exploration;
     let tick = state.tick;
     let map = fleet.as_ref().and_then(|f| f.map(MapOwner::Fleet));
@@ -354,4 +360,5 @@ pub fn explore(
             state.target_reached = true;
         }
     }
+    ex.seconds += started.elapsed().as_secs_f64();
 }

@@ -63,6 +63,13 @@ pub fn draw(
     fov: Fov,
     style: TopdownStyle,
 ) -> RgbImage {
+    let mut img = floor_plan(map, style);
+    draw_agents(&mut img, map, positions, goals, fov, style);
+    img
+}
+
+/// The floor plan alone: free and blocked cells, with grid lines where cells are large.
+pub fn floor_plan(map: &GridMap, style: TopdownStyle) -> RgbImage {
     let s = style.cell_px;
     let mut img = RgbImage::from_pixel(map.width() * s, map.height() * s, Rgb([250, 250, 250]));
     for i in 0..map.len() {
@@ -82,6 +89,20 @@ pub fn draw(
             }
         }
     }
+    img
+}
+
+/// Draws agents onto a picture of `map`: each one's FOV window (if the style asks), its goal
+/// outlined and its body, in one colour per agent.
+pub fn draw_agents(
+    img: &mut RgbImage,
+    map: &GridMap,
+    positions: &[Cell],
+    goals: &[Cell],
+    fov: Fov,
+    style: TopdownStyle,
+) {
+    let s = style.cell_px;
     let r = fov.radius();
     if style.fov_windows {
         for (i, p) in positions.iter().enumerate() {
@@ -89,19 +110,34 @@ pub fn draw(
                 for dc in -r..=r {
                     let c = Cell::new(p.row + dr, p.col + dc);
                     if map.contains(c) {
-                        fill_rect(&mut img, c, s, agent_colour(i), 0.10, 0);
+                        fill_rect(img, c, s, agent_colour(i), 0.10, 0);
                     }
                 }
             }
         }
     }
     for (i, g) in goals.iter().enumerate() {
-        outline_rect(&mut img, *g, s, agent_colour(i), (s / 6).max(1));
+        outline_rect(img, *g, s, agent_colour(i), (s / 6).max(1));
     }
     for (i, p) in positions.iter().enumerate() {
-        disc(&mut img, *p, s, agent_colour(i));
+        disc(img, *p, s, agent_colour(i));
     }
-    img
+}
+
+/// Tints `cells` of a picture drawn with `style` (e.g. what a fleet has not seen yet).
+pub fn shade_cells(
+    img: &mut RgbImage,
+    cells: impl IntoIterator<Item = Cell>,
+    style: TopdownStyle,
+    colour: [u8; 3],
+    alpha: f32,
+) {
+    let (w, h) = (img.width() / style.cell_px, img.height() / style.cell_px);
+    for c in cells {
+        if c.row >= 0 && c.col >= 0 && (c.row as u32) < h && (c.col as u32) < w {
+            fill_rect(img, c, style.cell_px, colour, alpha, 0);
+        }
+    }
 }
 
 fn fill_rect(img: &mut RgbImage, c: Cell, s: u32, colour: [u8; 3], alpha: f32, inset: u32) {

@@ -183,3 +183,128 @@ fn coverage_ends_and_missions_without_mapping_are_located_errors() {
     // A sweep needs no map.
     Scene::from_ron(&base("mission: Explore(planner: Sweep)"), None).unwrap();
 }
+
+/// The fleet-room scene at a test resolution, written where the CLI can read it.
+fn small_room(dir: &std::path::Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(panofleet_tests::repo_root().join("scenes/fleet-room.ron"))
+        .unwrap();
+    let text = text.replace(
+        "kind: Erp(width: 256, height: 128, views: None)",
+        "kind: Erp(width: 96, height: 48, views: None)",
+    );
+    assert!(text.contains("width: 96"));
+    let p = dir.join("room.ron");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn panofleet_explore_runs_fleet_sizes_resumes_and_writes_the_study() {
+    use panofleet::cli::run_with_args;
+    let dir = std::env::temp_dir().join(format!("panofleet-explore-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = small_room(&dir);
+    let out = dir.join("study");
+    let doc = dir.join("fleet-study.md");
+    let args = |robots: &str| {
+        vec![
+            "panofleet".to_string(),
+            "explore".into(),
+            scene.display().to_string(),
+            "--robots".into(),
+            robots.into(),
+            "--max-steps".into(),
+            "40".into(),
+            "--out".into(),
+            out.display().to_string(),
+            "--doc".into(),
+            doc.display().to_string(),
+            "--quiet".into(),
+        ]
+    };
+    run_with_args(args("1,2")).unwrap();
+    let results = std::fs::read_to_string(out.join("results.jsonl")).unwrap();
+    assert_eq!(results.lines().count(), 2);
+    let runs: Vec<panofleet::study::fleet::FleetRun> = results
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    for r in &runs {
+        assert!(
+            r.coverage > 0.3,
+            "{} robots: coverage {}",
+            r.robots,
+            r.coverage
+        );
+        assert!(r.curve.windows(2).all(|w| w[1].1 + 1e-9 >= w[0].1));
+        assert_eq!(r.physical_collisions + r.grid_collisions, 0);
+        assert_eq!(r.validator, None);
+        assert!(r.precision > 0.5 && r.fscore > 0.0 && r.image_bytes > 0);
+        assert!(out.join(r.mesh.as_ref().unwrap()).is_file());
+    }
+    assert_eq!((runs[0].robots, runs[1].robots), (1, 2));
+    let text = std::fs::read_to_string(&doc).unwrap();
+    assert!(text.contains("| Frontier | `Pibt()` | 2 |"), "{text}");
+    assert!(dir.join("fleet-study/coverage-0.png").is_file());
+    // A rerun with one more fleet size runs only that one.
+    run_with_args(args("1,2,3")).unwrap();
+    let again = std::fs::read_to_string(out.join("results.jsonl")).unwrap();
+    assert_eq!(again.lines().count(), 3);
+    assert!(
+        again.starts_with(&results),
+        "earlier runs are kept, not redone"
+    );
+    // Another tick budget is another study: refused in the same folder.
+    let mut other = args("1");
+    other[6] = "30".into();
+    let e = run_with_args(other).unwrap_err().to_string();
+    assert!(
+        e.contains("explore.json") && e.contains("new output folder"),
+        "{e}"
+    );
+    // --render draws one run only; planners are named.
+    let mut two = args("1,2");
+    two.extend(["--render".into(), dir.join("run.gif").display().to_string()]);
+    let e = run_with_args(two).unwrap_err().to_string();
+    assert!(e.contains("--render draws one run"), "{e}");
+    let mut bad = args("1");
+    bad.extend(["--planner".into(), "Random".into()]);
+    let e = run_with_args(bad).unwrap_err().to_string();
+    assert!(e.contains("Frontier, Viewpoints or Sweep"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_render_of_an_exploration_is_an_animated_gif() {
+    use panofleet::cli::run_with_args;
+    let dir = std::env::temp_dir().join(format!("panofleet-explore-gif-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = small_room(&dir);
+    let gif = dir.join("run.gif");
+    let args = [
+        "panofleet".to_string(),
+        "explore".into(),
+        scene.display().to_string(),
+        "--robots".into(),
+        "2".into(),
+        "--max-steps".into(),
+        "12".into(),
+        "--out".into(),
+        dir.join("out").display().to_string(),
+        "--no-meshes".into(),
+        "--render".into(),
+        gif.display().to_string(),
+        "--quiet".into(),
+    ];
+    run_with_args(args).unwrap();
+    let bytes = std::fs::read(&gif).unwrap();
+    assert!(bytes.starts_with(b"GIF89a"));
+    let decoder = image::codecs::gif::GifDecoder::new(std::io::Cursor::new(bytes)).unwrap();
+    let frames = image::AnimationDecoder::into_frames(decoder)
+        .collect_frames()
+        .unwrap();
+    assert!(frames.len() >= 6, "{} frames", frames.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}

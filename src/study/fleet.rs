@@ -21,6 +21,7 @@ use panofleet_engine::sim::floor_plan;
 use panofleet_explore::Exploration;
 use panofleet_explore::picture::exploration_frame;
 use panofleet_mapping::{FleetMaps, MapOwner, ground_truth_mesh};
+use panofleet_systems::mapping::evaluation::{evaluate_points, mesh_points};
 use panofleet_systems::mapping::{EvalOptions, MeshOptions, evaluate_meshes, extract_mesh};
 use panofleet_systems::metrics::{TrajectoryLog, summarize};
 use panofleet_systems::render::topdown;
@@ -125,7 +126,9 @@ pub struct FleetRun {
     pub metres: f64,
     /// Share of the final mesh within 5 cm of the ground truth.
     pub precision: f64,
-    /// F-score@5 cm: the harmonic mean of the precision and the coverage.
+    /// Share of the visible ground-truth surface within 5 cm of the final mesh.
+    pub recall: f64,
+    /// F-score@5 cm: the harmonic mean of the precision and the recall.
     pub fscore: f64,
     /// Contacts between bodies (none allowed).
     pub physical_collisions: u64,
@@ -328,20 +331,30 @@ pub fn run_one(
             fix: "use `mapping: (maps: Shared)`".into(),
         })?;
     let mesh = extract_mesh(volume, &MeshOptions::default(), &parallelism);
-    // Precision needs no culling (every mesh point is asked to lie near the truth); the
-    // completeness side is the coverage, measured on the visible surface.
-    let precision = if mesh.is_empty() {
-        0.0
+    // Precision needs no culling (every mesh point is asked to lie near the truth); recall is
+    // measured on the visible surface (the coverage target's points) against points sampled
+    // on the mesh, as the evaluation samples them.
+    let (precision, recall) = if mesh.is_empty() {
+        (0.0, 0.0)
     } else {
-        evaluate_meshes(
-            &mesh,
-            &ground_truth,
-            None,
-            &EvalOptions::default(),
-            &parallelism,
-        )
-        .map_err(|e| file_error(Path::new("evaluation"))(e.to_string()))?
-        .precision
+        let eval = EvalOptions::default();
+        let precision = evaluate_meshes(&mesh, &ground_truth, None, &eval, &parallelism)
+            .map_err(|e| file_error(Path::new("evaluation"))(e.to_string()))?
+            .precision;
+        let target = &sim.resource::<Exploration>().target;
+        let recall = if target.points.is_empty() {
+            0.0
+        } else {
+            evaluate_points(
+                &mesh_points(&mesh, &eval),
+                &target.points,
+                eval.threshold,
+                &parallelism,
+            )
+            .map_err(|e| file_error(Path::new("evaluation"))(e.to_string()))?
+            .recall
+        };
+        (precision, recall)
     };
     if let Some(path) = mesh_path {
         write_atomic(path, |w| w.write_all(&mesh.to_ply_bytes()))
@@ -357,8 +370,8 @@ pub fn run_one(
     let capture_seconds = sim.resource::<CaptureOutbox>().seconds;
     let ex = sim.resource::<Exploration>();
     let coverage = ex.coverage();
-    let fscore = if precision + coverage > 0.0 {
-        2.0 * precision * coverage / (precision + coverage)
+    let fscore = if precision + recall > 0.0 {
+        2.0 * precision * recall / (precision + recall)
     } else {
         0.0
     };
@@ -375,6 +388,7 @@ pub fn run_one(
         time_to_95: ex.time_to(0.95),
         metres: ex.history.last().map_or(0.0, |s| s.metres),
         precision,
+        recall,
         fscore,
         physical_collisions: summary.physical_collisions,
         grid_collisions: summary.grid_collisions,
@@ -637,7 +651,7 @@ fn write_report(
     );
     let _ = writeln!(
         s,
-        "A fleet of robots with 360° cameras explores the building from its dock; every frame goes into one shared 5 cm TSDF map and the exploration planner sends the robots where the map is still unknown (docs/fleet.md). Coverage is the share of the visible ground-truth surface within 5 cm of the map; F-score@5 cm is the harmonic mean of that coverage and the mesh's precision. One tick is {} s of simulated time; the tick budget is {}.\n",
+        "A fleet of robots with 360° cameras explores the building from its dock; every frame goes into one shared TSDF map and the exploration planner sends the robots where the map is still unknown (docs/fleet.md). Coverage is the share of the visible ground-truth surface (seen from some free cell at the cameras' height) that the map covers. Coverage during the run is measured on the map's voxels (a point is covered when the map's surface passes through the 5 cm voxel cell around it); the F-score is measured once at the end on the extracted mesh: recall is the share of the visible surface within 5 cm of points sampled on the mesh, precision the share of the mesh within 5 cm of the whole ground truth. One tick is {} s of simulated time; the tick budget is {}.\n",
         runs.first().map_or(scene.tick_seconds, |r| r.tick_seconds),
         scene.max_steps
     );
@@ -809,6 +823,7 @@ mod tests {
             time_to_95: t95,
             metres: 10.0,
             precision: 0.9,
+            recall: 0.95,
             fscore: 0.92,
             physical_collisions: 0,
             grid_collisions: 0,

@@ -4,7 +4,7 @@
 //! of the fleet's map — a point is covered when the voxel nearest to it was observed and the
 //! map's surface passes within the distance there.
 
-use glam::{DVec2, Vec3};
+use glam::{DVec2, IVec3, Vec3};
 use panofleet_capture::CaptureRig;
 use panofleet_engine::camera::CameraPlacement;
 use panofleet_engine::prelude::*;
@@ -102,7 +102,12 @@ impl CoverageTarget {
         }
     }
 
-    /// The share of the visible surface `map` covers (0 for an empty target).
+    /// The share of the visible surface `map` covers (0 for an empty target): a point is
+    /// covered when its nearest voxel was observed with the surface within the distance, or
+    /// when the map's surface passes through the voxel cell around it (its eight corner voxels
+    /// observed, of both signs — the cell marching cubes draws a surface in). The second rule
+    /// matters at grazing angles, where a projective TSDF overstates the distance to the
+    /// surface although the zero crossing, and so the mesh, is in place.
     pub fn coverage(&self, map: &TsdfVolume) -> f64 {
         if self.points.is_empty() {
             return 0.0;
@@ -113,9 +118,29 @@ impl CoverageTarget {
             .points
             .iter()
             .filter(|p| {
-                let idx = (**p / v).round().as_ivec3();
-                map.voxel(idx)
+                let nearest = (**p / v).round().as_ivec3();
+                if map
+                    .voxel(nearest)
                     .is_some_and(|x| x.weight > 0.0 && (x.tsdf * trunc).abs() <= self.distance)
+                {
+                    return true;
+                }
+                let base = (**p / v).floor().as_ivec3();
+                let (mut positive, mut negative) = (false, false);
+                for corner in 0..8 {
+                    let idx = base + IVec3::new(corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
+                    match map.voxel(idx) {
+                        Some(x) if x.weight > 0.0 => {
+                            if x.tsdf >= 0.0 {
+                                positive = true;
+                            } else {
+                                negative = true;
+                            }
+                        }
+                        _ => return false,
+                    }
+                }
+                positive && negative
             })
             .count();
         covered as f64 / self.points.len() as f64

@@ -81,6 +81,7 @@ pub struct Exploration {
     /// Sweep routes (Sweep planner), one per robot, and how far along each robot is.
     routes: Vec<Vec<Cell>>,
     route_next: Vec<usize>,
+    camera_height: f32,
     /// Cells where a robot stood waiting for a goal (Viewpoints: never chosen again).
     visited: BTreeSet<Cell>,
     coverage_end: Option<f64>,
@@ -212,6 +213,7 @@ impl Plugin for ExplorePlugin {
             seconds: 0.0,
             route_next: vec![0; routes.len()],
             routes,
+            camera_height,
             visited: BTreeSet::new(),
             coverage_end,
             last_update: None,
@@ -281,14 +283,70 @@ pub fn explore(
         }
         let assigned: Vec<(u32, Option<Cell>)> = match ex.spec.planner {
             ExplorePlanner::Frontier => {
-                assign_frontiers(&robots, &ex.frontiers, &grid.map, grid.version, &mut tables)
+                let mut a = assign_frontiers(
+                    &robots,
+                    &ex.frontiers,
+                    &ex.visited,
+                    &grid.map,
+                    grid.version,
+                    &mut tables,
+                );
+                // No frontier left for a robot: what the map still lacks lies behind low
+                // furniture or under the robots themselves, so the robot goes on to the
+                // best viewpoint (the Viewpoints rule) until none sees anything new.
+                if map.is_some() && a.iter().any(|(_, g)| g.is_none()) {
+                    let stuck: BTreeSet<u32> = a
+                        .iter()
+                        .filter(|(_, g)| g.is_none())
+                        .map(|(id, _)| *id)
+                        .collect();
+                    let others: Vec<Robot> = robots
+                        .iter()
+                        .map(|r| {
+                            let given = a.iter().find(|(id, _)| *id == r.id).and_then(|(_, g)| *g);
+                            match given {
+                                Some(g) => Robot {
+                                    goal: g,
+                                    needs_goal: false,
+                                    ..*r
+                                },
+                                None => Robot {
+                                    needs_goal: stuck.contains(&r.id),
+                                    ..*r
+                                },
+                            }
+                        })
+                        .collect();
+                    let more = assign_viewpoints(
+                        &others,
+                        &ex.explored,
+                        map.expect("checked above"),
+                        &world_cfg,
+                        ex.camera_height,
+                        &ex.visited,
+                        VIEW_RANGE,
+                        ex.spec.viewpoint_stride,
+                        &grid.map,
+                        grid.version,
+                        &mut tables,
+                    );
+                    for (id, g) in more {
+                        if let Some(slot) = a.iter_mut().find(|(i, _)| *i == id) {
+                            slot.1 = g;
+                        }
+                    }
+                }
+                a
             }
             ExplorePlanner::Viewpoints => match map {
-                Some(_) => assign_viewpoints(
+                Some(m) => assign_viewpoints(
                     &robots,
                     &ex.explored,
+                    m,
+                    &world_cfg,
+                    ex.camera_height,
                     &ex.visited,
-                    VIEW_RANGE / world_cfg.cell_size,
+                    VIEW_RANGE,
                     ex.spec.viewpoint_stride,
                     &grid.map,
                     grid.version,

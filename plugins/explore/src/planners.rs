@@ -4,9 +4,9 @@
 //!   the explored grid, each robot to the cheapest cluster by path length, clusters another
 //!   robot already heads for left to it while others remain, and a penalty for targets near
 //!   other robots' goals that keeps the fleet apart.
-//! - **Viewpoints**: known-free cells on a lattice, each scored by the unknown cells its 360°
-//!   camera would see (rays cast over the explored grid), assigned greedily by gain over path
-//!   cost.
+//! - **Viewpoints**: known-free cells on a lattice and the frontier cells, each scored by what
+//!   its 360° camera would see that the map lacks (rays cast into the map: unknown cells and
+//!   surfaces never observed), assigned greedily by gain over path cost.
 //! - **Sweep**: a boustrophedon over the floor plan's free cells reachable from the dock, cut
 //!   into one contiguous stretch per robot (needs no map).
 //!
@@ -15,8 +15,10 @@
 
 use std::collections::BTreeSet;
 
+use glam::Vec3;
 use panofleet_engine::distance::{DistanceTables, UNREACHABLE};
 use panofleet_engine::prelude::*;
+use panofleet_systems::mapping::TsdfVolume;
 
 use crate::explored::{CellKnowledge, ExploredGrid, Frontier};
 
@@ -61,6 +63,24 @@ pub fn nearest_untaken(map: &GridMap, target: Cell, taken: &BTreeSet<Cell>) -> O
     None
 }
 
+/// Where a robot standing on `at` is sent for frontier `f`: the cluster's cell nearest its
+/// centre that is free in `map`, not `at` (its own body hides the floor there, so a frontier
+/// can sit under it) and not `visited` (a frontier that stays after a robot stood on it cannot
+/// be seen from there); `None` when no such cell is left.
+fn frontier_target(
+    f: &Frontier,
+    at: Cell,
+    visited: &BTreeSet<Cell>,
+    map: &GridMap,
+) -> Option<Cell> {
+    let d2 = |c: &Cell| (c.row - f.target.row).pow(2) + (c.col - f.target.col).pow(2);
+    f.cells
+        .iter()
+        .filter(|c| **c != at && !visited.contains(*c) && !map.is_blocked(**c))
+        .min_by_key(|c| (d2(c), c.row, c.col))
+        .copied()
+}
+
 fn chebyshev(a: Cell, b: Cell) -> i32 {
     (a.row - b.row).abs().max((a.col - b.col).abs())
 }
@@ -70,6 +90,7 @@ fn chebyshev(a: Cell, b: Cell) -> i32 {
 pub fn assign_frontiers(
     robots: &[Robot],
     frontiers: &[Frontier],
+    visited: &BTreeSet<Cell>,
     map: &GridMap,
     grid_version: u64,
     tables: &mut DistanceTables,
@@ -94,10 +115,9 @@ pub fn assign_frontiers(
                 if pass == 0 && claimed.contains(&i) {
                     continue;
                 }
-                let target = f.target;
-                if map.is_blocked(target) {
+                let Some(target) = frontier_target(f, r.cell, visited, map) else {
                     continue;
-                }
+                };
                 let d = tables.get_or_compute(map, grid_version, target).get(r.cell);
                 if d == UNREACHABLE {
                     continue;
@@ -128,51 +148,88 @@ pub fn assign_frontiers(
     out
 }
 
-/// Rays cast from a viewpoint over the explored grid.
-const AZIMUTHS: usize = 72;
+/// Rays of a viewpoint's 360° camera: azimuths × elevations (degrees).
+const AZIMUTHS: usize = 48;
+const ELEVATIONS: [f32; 7] = [-60.0, -35.0, -15.0, 0.0, 15.0, 35.0, 60.0];
 
-/// Unknown cells a 360° camera standing in `cell` would look into: along each of
-/// [`AZIMUTHS`] rays over the explored grid, the distinct unknown cells before the first
-/// occupied one, up to `range` cells away (the information gain of next-best-view planners,
-/// in the grid the fleet has projected from its map: observed cells, free or occupied, give
-/// nothing; an unseen wall hides what lies behind it once it is seen).
-pub fn viewpoint_gain(explored: &ExploredGrid, cell: Cell, range: f32) -> u32 {
-    let (h, w) = (explored.height() as i32, explored.width() as i32);
-    let mut seen = BTreeSet::new();
-    let (r0, c0) = (cell.row as f32 + 0.5, cell.col as f32 + 0.5);
+/// What a 360° camera at `eye` would see that the map lacks: of its rays (over the map, up to
+/// `range` metres), those that reach a cell the fleet has not seen, or a surface — the floor,
+/// the ceiling, a wall or furniture of an occupied cell — whose voxel the map has never
+/// observed. A ray stops at the first matter the map holds (a voxel observed inside matter)
+/// and at the first surface it reaches. The information gain of next-best-view planners
+/// (unknown space and unseen surface), read from the map only.
+pub fn viewpoint_gain(
+    explored: &ExploredGrid,
+    volume: &TsdfVolume,
+    world: &WorldConfig,
+    eye: Vec3,
+    range: f32,
+) -> u32 {
+    let v = volume.voxel_size();
+    let observed = |p: Vec3| {
+        volume
+            .voxel((p / v).round().as_ivec3())
+            .is_some_and(|x| x.weight > 0.0)
+    };
+    let mut gain = 0;
     for a in 0..AZIMUTHS {
-        let (dy, dx) = (std::f32::consts::TAU * a as f32 / AZIMUTHS as f32).sin_cos();
-        let mut t = 0.5;
-        while t < range {
-            let (r, c) = ((r0 + dy * t).floor() as i32, (c0 + dx * t).floor() as i32);
-            if r < 0 || c < 0 || r >= h || c >= w {
-                break;
-            }
-            let here = Cell::new(r, c);
-            match explored.knowledge(here) {
-                CellKnowledge::Occupied => break,
-                CellKnowledge::Unknown => {
-                    seen.insert(here);
+        let az = std::f32::consts::TAU * a as f32 / AZIMUTHS as f32;
+        'ray: for el in ELEVATIONS {
+            let (se, ce) = el.to_radians().sin_cos();
+            let dir = Vec3::new(az.cos() * ce, az.sin() * ce, se);
+            let mut t = 0.3;
+            while t < range {
+                let mut p = eye + dir * t;
+                let surface = if p.z <= 0.0 || p.z >= world.room_height {
+                    // Floor or ceiling: the point where the ray meets it.
+                    let h = if p.z <= 0.0 { 0.0 } else { world.room_height };
+                    p = eye + dir * ((h - eye.z) / dir.z);
+                    true
+                } else {
+                    false
+                };
+                let cell = world.cell_at(p.truncate());
+                match explored.knowledge(cell) {
+                    CellKnowledge::Unknown => {
+                        gain += 1;
+                        continue 'ray;
+                    }
+                    CellKnowledge::Occupied => {
+                        gain += u32::from(!observed(p));
+                        continue 'ray;
+                    }
+                    CellKnowledge::Free if surface => {
+                        gain += u32::from(!observed(p));
+                        continue 'ray;
+                    }
+                    CellKnowledge::Free => {}
                 }
-                CellKnowledge::Free => {}
+                if volume
+                    .voxel((p / v).round().as_ivec3())
+                    .is_some_and(|x| x.weight > 0.0 && x.tsdf < 0.0)
+                {
+                    continue 'ray;
+                }
+                t += v;
             }
-            t += 0.5;
         }
     }
-    seen.len() as u32
+    gain
 }
 
 /// Viewpoint assignment: candidates on every `stride`-th known-free cell and on every
-/// frontier cell (however small its cluster), not yet `visited`,
-/// scored by [`viewpoint_gain`] within `range` cells over path cost; a robot's goal is the
-/// best candidate not within [`SEPARATION`] of another robot's goal (`None` when no candidate
-/// sees anything new). A visited viewpoint is never chosen again: the 2D gain cannot tell
-/// what the camera could not see from there in 3D (behind low furniture), and choosing it
-/// again would hold the robot where it stands.
+/// frontier cell (however small its cluster), not yet `visited`, scored by
+/// [`viewpoint_gain`] (camera at `camera_height`, within `range` metres) over path cost; a
+/// robot's goal is the best candidate not within [`SEPARATION`] of another robot's goal
+/// (`None` when no candidate sees anything new). A visited viewpoint is never chosen again:
+/// what its camera could not see from there it will not see the next time.
 #[allow(clippy::too_many_arguments)]
 pub fn assign_viewpoints(
     robots: &[Robot],
     explored: &ExploredGrid,
+    volume: &TsdfVolume,
+    world: &WorldConfig,
+    camera_height: f32,
     visited: &BTreeSet<Cell>,
     range: f32,
     stride: u32,
@@ -203,7 +260,8 @@ pub fn assign_viewpoints(
                 && !visited.contains(c)
         })
         .filter_map(|c| {
-            let g = viewpoint_gain(explored, c, range);
+            let p = world.cell_center(c);
+            let g = viewpoint_gain(explored, volume, world, p.extend(camera_height), range);
             (g > 0).then_some((c, g))
         })
         .collect();
@@ -289,6 +347,33 @@ mod tests {
     }
 
     #[test]
+    fn a_robot_standing_on_a_frontier_target_is_sent_to_another_cell_of_it() {
+        let m = map(&["..........", "..........", ".........."]);
+        let ring = frontier(&[(0, 4), (1, 3), (1, 4), (1, 5), (2, 4)]);
+        let at = ring.target;
+        let lone = [Robot {
+            id: 0,
+            cell: at,
+            goal: at,
+            needs_goal: true,
+        }];
+        let mut tables = DistanceTables::default();
+        let a = assign_frontiers(&lone, &[ring], &BTreeSet::new(), &m, 1, &mut tables);
+        let goal = a[0].1.expect("a goal");
+        assert_ne!(goal, at);
+        assert!(
+            (goal.row - at.row).abs() + (goal.col - at.col).abs() <= 2,
+            "{goal:?}"
+        );
+        // A one-cell frontier under the robot gives it nothing.
+        let under = frontier(&[(at.row, at.col)]);
+        assert_eq!(
+            assign_frontiers(&lone, &[under], &BTreeSet::new(), &m, 1, &mut tables),
+            vec![(0, None)]
+        );
+    }
+
+    #[test]
     fn robots_go_to_the_nearest_frontier_and_do_not_share_one_while_another_is_left() {
         let m = map(&["..........", "..........", ".........."]);
         let left = frontier(&[(1, 0)]);
@@ -308,20 +393,27 @@ mod tests {
             },
         ];
         let mut tables = DistanceTables::default();
-        let a = assign_frontiers(&robots, &[left.clone(), right.clone()], &m, 1, &mut tables);
+        let a = assign_frontiers(
+            &robots,
+            &[left.clone(), right.clone()],
+            &BTreeSet::new(),
+            &m,
+            1,
+            &mut tables,
+        );
         assert_eq!(
             a,
             vec![(0, Some(Cell::new(1, 0))), (1, Some(Cell::new(1, 9)))]
         );
         // With one frontier for two robots, both go there, to distinct cells.
-        let a = assign_frontiers(&robots, &[left], &m, 1, &mut tables);
+        let a = assign_frontiers(&robots, &[left], &BTreeSet::new(), &m, 1, &mut tables);
         assert_eq!(a[0].1, Some(Cell::new(1, 0)));
         let g1 = a[1].1.unwrap();
         assert_ne!(g1, Cell::new(1, 0));
         assert!(chebyshev(g1, Cell::new(1, 0)) <= 1);
         // Nothing to explore: no goal.
         assert_eq!(
-            assign_frontiers(&robots[..1], &[], &m, 1, &mut tables),
+            assign_frontiers(&robots[..1], &[], &BTreeSet::new(), &m, 1, &mut tables),
             vec![(0, None)]
         );
     }

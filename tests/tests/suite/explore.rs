@@ -237,7 +237,13 @@ fn panofleet_explore_runs_fleet_sizes_resumes_and_writes_the_study() {
             r.robots,
             r.coverage
         );
-        assert!(r.curve.windows(2).all(|w| w[1].1 + 1e-9 >= w[0].1));
+        // Coverage grows; a later frame may move a zero crossing out of a cell, so a
+        // measurement can dip a little below the one before.
+        assert!(
+            r.curve.windows(2).all(|w| w[1].1 + 0.02 >= w[0].1),
+            "{:?}",
+            r.curve
+        );
         assert_eq!(r.physical_collisions + r.grid_collisions, 0);
         assert_eq!(r.validator, None);
         assert!(r.precision > 0.5 && r.fscore > 0.0 && r.image_bytes > 0);

@@ -81,6 +81,8 @@ pub struct Exploration {
     /// Sweep routes (Sweep planner), one per robot, and how far along each robot is.
     routes: Vec<Vec<Cell>>,
     route_next: Vec<usize>,
+    /// Robots the last update had no goal for.
+    idle: BTreeSet<u32>,
     camera_height: f32,
     /// Cells where a robot stood waiting for a goal (Viewpoints: never chosen again).
     visited: BTreeSet<Cell>,
@@ -213,6 +215,7 @@ impl Plugin for ExplorePlugin {
             seconds: 0.0,
             route_next: vec![0; routes.len()],
             routes,
+            idle: BTreeSet::new(),
             camera_height,
             visited: BTreeSet::new(),
             coverage_end,
@@ -260,7 +263,11 @@ pub fn explore(
         })
         .collect();
     robots.sort_by_key(|r| r.id);
-    let anyone_waiting = robots.iter().any(|r| r.needs_goal);
+    // A robot that just reached its goal is served at once; one the planner had nothing for
+    // waits for the next scheduled update.
+    let anyone_waiting = robots
+        .iter()
+        .any(|r| r.needs_goal && !ex.idle.contains(&r.id));
     ex.visited
         .extend(robots.iter().filter(|r| r.needs_goal).map(|r| r.cell));
     if due || anyone_waiting {
@@ -373,6 +380,11 @@ pub fn explore(
                 })
                 .collect(),
         };
+        ex.idle = assigned
+            .iter()
+            .filter(|(_, g)| g.is_none())
+            .map(|(id, _)| *id)
+            .collect();
         let mut new_goal: BTreeMap<u32, Cell> = BTreeMap::new();
         let mut any_goal = false;
         for (id, g) in assigned {

@@ -13,7 +13,7 @@
 //! Path costs come from the goal-distance tables (4-connected, the planner's grid). Goals are
 //! kept distinct (LaCAM needs that): a taken cell moves the goal to the nearest free one.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 
 use glam::Vec3;
 use panofleet_engine::distance::{DistanceTables, UNREACHABLE};
@@ -210,7 +210,7 @@ pub fn viewpoint_gain(
                 {
                     continue 'ray;
                 }
-                t += v;
+                t += 1.5 * v;
             }
         }
     }
@@ -252,31 +252,44 @@ pub fn assign_viewpoints(
         });
     let mut cells: BTreeSet<Cell> = lattice.collect();
     cells.extend(explored.frontiers(1).into_iter().flat_map(|f| f.cells));
-    let candidates: Vec<(Cell, u32)> = cells
+    let candidates: Vec<Cell> = cells
         .into_iter()
         .filter(|c| {
             explored.knowledge(*c) == CellKnowledge::Free
                 && !map.is_blocked(*c)
                 && !visited.contains(c)
         })
-        .filter_map(|c| {
-            let p = world.cell_center(c);
-            let g = viewpoint_gain(explored, volume, world, p.extend(camera_height), range);
-            (g > 0).then_some((c, g))
-        })
         .collect();
+    // Gains are cast lazily, nearest candidates first, and the search stops once even the
+    // largest possible gain could not beat the best score so far (branch and bound).
+    let max_gain = (AZIMUTHS * ELEVATIONS.len()) as f64;
+    let mut gains: BTreeMap<Cell, u32> = BTreeMap::new();
     let mut out = Vec::new();
     for r in robots.iter().filter(|r| r.needs_goal) {
+        let from = tables.get_or_compute(map, grid_version, r.cell);
+        let mut near: Vec<(u32, Cell)> = candidates
+            .iter()
+            .map(|c| (from.get(*c), *c))
+            .filter(|(d, _)| *d != UNREACHABLE)
+            .collect();
+        near.sort_unstable();
         let mut best: Option<(f64, Cell)> = None;
-        for &(c, gain) in &candidates {
+        for (d, c) in near {
+            let cost = 8.0 + d as f64;
+            if best.is_some_and(|b| max_gain / cost <= b.0) {
+                break;
+            }
             if goals.iter().any(|g| chebyshev(*g, c) < SEPARATION) {
                 continue;
             }
-            let d = tables.get_or_compute(map, grid_version, c).get(r.cell);
-            if d == UNREACHABLE {
+            let gain = *gains.entry(c).or_insert_with(|| {
+                let p = world.cell_center(c);
+                viewpoint_gain(explored, volume, world, p.extend(camera_height), range)
+            });
+            if gain == 0 {
                 continue;
             }
-            let score = gain as f64 / (8.0 + d as f64);
+            let score = gain as f64 / cost;
             if best.is_none_or(|b| score > b.0) {
                 best = Some((score, c));
             }

@@ -573,7 +573,7 @@ pub fn run_study(
         .into_iter()
         .filter(|r| wanted.contains(&r.key()))
         .collect();
-    selected.sort_by(|a, b| a.key().cmp(&b.key()));
+    selected.sort_by_key(FleetRun::key);
     if let Some(doc) = &options.doc {
         write_report(doc, &options.scene, &base, &selected)?;
         progress(&format!("wrote {}", doc.display()));

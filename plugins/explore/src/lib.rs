@@ -301,7 +301,9 @@ pub fn explore(
                 // No frontier left for a robot: what the map still lacks lies behind low
                 // furniture or under the robots themselves, so the robot goes on to the
                 // best viewpoint (the Viewpoints rule) until none sees anything new.
-                if map.is_some() && a.iter().any(|(_, g)| g.is_none()) {
+                if let Some(m) = map
+                    && a.iter().any(|(_, g)| g.is_none())
+                {
                     let stuck: BTreeSet<u32> = a
                         .iter()
                         .filter(|(_, g)| g.is_none())
@@ -327,7 +329,7 @@ pub fn explore(
                     let more = assign_viewpoints(
                         &others,
                         &ex.explored,
-                        map.expect("checked above"),
+                        m,
                         &world_cfg,
                         ex.camera_height,
                         &ex.visited,

@@ -134,7 +134,7 @@ impl GridMap {
         Self {
             width,
             height,
-            blocked: vec![false; (width * height) as usize],
+            blocked: vec![false; width as usize * height as usize],
         }
     }
 

@@ -9,6 +9,7 @@ pub mod fov;
 pub mod grid;
 pub mod imu;
 pub mod io;
+pub mod limits;
 pub mod map;
 pub mod motion;
 pub mod resources;

@@ -404,36 +404,7 @@ impl SimBuilder {
                 material: scene.walls.material.clone(),
             })
             .collect();
-        for o in &scene.obstacles {
-            obstacles.push(match o {
-                ObstacleSpec::Box {
-                    min,
-                    max,
-                    height,
-                    material,
-                } => Obstacle {
-                    shape: ObstacleShape::Box {
-                        min: glam::Vec2::new(min.0, min.1),
-                        max: glam::Vec2::new(max.0, max.1),
-                    },
-                    height: *height,
-                    material: material.clone(),
-                },
-                ObstacleSpec::Circle {
-                    center,
-                    radius,
-                    height,
-                    material,
-                } => Obstacle {
-                    shape: ObstacleShape::Circle {
-                        center: glam::Vec2::new(center.0, center.1),
-                        radius: *radius,
-                    },
-                    height: *height,
-                    material: material.clone(),
-                },
-            });
-        }
+        obstacles.extend(scene.obstacles.iter().map(ObstacleSpec::obstacle));
         let w = &mut self.world;
         w.insert_resource(ObstacleEpoch::default());
         w.insert_resource(world_cfg);

@@ -110,12 +110,22 @@ pub(crate) fn sync_indexes(world: &mut World) {
 /// Marks every cell an obstacle's footprint overlaps (open overlap: touching is not enough).
 pub fn rasterize_obstacle(map: &mut GridMap, world: &WorldConfig, obstacle: &Obstacle) {
     let s = world.cell_size;
+    // Clamped to the map: cells outside it are never marked, and a footprint far beyond the
+    // map (or not finite) costs no work.
+    let (rows, cols) = (map.height() as i64, map.width() as i64);
     let cells_overlapping = |min: Vec2, max: Vec2| {
-        let c0 = (min.x / s).floor() as i32;
-        let c1 = ((max.x / s).ceil() as i32) - 1;
-        let r0 = world.rows as i32 - (max.y / s).ceil() as i32;
-        let r1 = world.rows as i32 - 1 - (min.y / s).floor() as i32;
-        (r0, r1, c0, c1)
+        let clamp = |v: f32, hi: i64| (v as f64).clamp(-1.0, hi as f64) as i32;
+        let c0 = clamp((min.x / s).floor(), cols);
+        let c1 = clamp((max.x / s).ceil(), cols) - 1;
+        let y_rows = world.rows as f32;
+        let r0 = clamp(y_rows - (max.y / s).ceil(), rows);
+        let r1 = clamp(y_rows - 1.0 - (min.y / s).floor(), rows);
+        (
+            r0.max(0),
+            r1.min(rows as i32 - 1),
+            c0.max(0),
+            c1.min(cols as i32 - 1),
+        )
     };
     match obstacle.shape {
         ObstacleShape::Cell(c) => map.set_blocked(c, true),
@@ -249,5 +259,47 @@ pub(crate) fn stop_policy_clock(mut t: ResMut<PolicyTiming>) {
         t.last = d;
         t.total += d;
         t.ticks += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::components::{Material, ObstacleShape};
+
+    fn obstacle(shape: ObstacleShape) -> Obstacle {
+        Obstacle {
+            shape,
+            height: 1.0,
+            material: Material::Wall,
+        }
+    }
+
+    #[test]
+    fn rasterising_a_box_far_beyond_the_map_costs_no_work() {
+        let world = WorldConfig {
+            cell_size: 1.0,
+            rows: 4,
+            room_height: 2.5,
+        };
+        // ±1e5 m: 4·10^10 cells of footprint, clamped to the 4×5 map.
+        let huge = obstacle(ObstacleShape::Box {
+            min: Vec2::splat(-1e5),
+            max: Vec2::splat(1e5),
+        });
+        let map = rasterize(4, 5, &world, [&huge]);
+        assert_eq!(map.free_count(), 0);
+        let far = obstacle(ObstacleShape::Circle {
+            center: Vec2::new(1e9, -1e9),
+            radius: 1e8,
+        });
+        let beside = obstacle(ObstacleShape::Box {
+            min: Vec2::new(-3.0, 0.2),
+            max: Vec2::new(1.5, 0.8),
+        });
+        let map = rasterize(4, 5, &world, [&far, &beside]);
+        // Only the box's part on the map: the bottom row, columns 0 and 1.
+        assert_eq!(map.free_count(), 18);
+        assert!(map.is_blocked(Cell::new(3, 0)) && map.is_blocked(Cell::new(3, 1)));
     }
 }

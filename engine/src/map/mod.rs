@@ -65,6 +65,14 @@ pub enum MapError {
         /// How to fix it.
         fix: String,
     },
+    /// A map over the size limits (engine/src/limits.rs).
+    #[error("{message}; {fix}")]
+    TooLarge {
+        /// What is too large, and the limit.
+        message: String,
+        /// How to go on.
+        fix: String,
+    },
     /// The random generator could not place the agents.
     #[error(
         "cannot place {agents} agents with distinct starts and goals on a {height}x{width} map of density {density} after {attempts} maps; lower the density or the agent count"

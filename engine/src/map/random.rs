@@ -9,12 +9,23 @@ use super::{AgentPlacement, MapError};
 use crate::grid::{Cell, GridMap};
 use crate::rng::StreamRng;
 
-/// A `height × width` map whose cells are blocked with probability `density`.
-pub fn generate_map(height: u32, width: u32, density: f64, rng: &mut StreamRng) -> GridMap {
-    let blocked = (0..height * width)
-        .map(|_| rng.random::<f64>() < density)
-        .collect();
-    GridMap::from_blocked(height, width, blocked).expect("size matches")
+/// A `height × width` map whose cells are blocked with probability `density`; a map over
+/// the cell limit ([`crate::limits::check_map_size`]) is refused before anything is drawn.
+pub fn generate_map(
+    height: u32,
+    width: u32,
+    density: f64,
+    rng: &mut StreamRng,
+) -> Result<GridMap, MapError> {
+    crate::limits::check_map_size(height, width)
+        .map_err(|(message, fix)| MapError::TooLarge { message, fix })?;
+    // Sizes in u64: `height * width` in u32 wraps for 65536 × 65536.
+    let cells = height as u64 * width as u64;
+    let blocked = (0..cells).map(|_| rng.random::<f64>() < density).collect();
+    GridMap::from_blocked(height, width, blocked).ok_or_else(|| MapError::TooLarge {
+        message: format!("a {height}x{width} map does not fit in memory"),
+        fix: "use a smaller map".into(),
+    })
 }
 
 /// Draws `agents` start/goal pairs as the DCC generator does; `None` when the map's components
@@ -63,7 +74,7 @@ pub fn generate_instance(
 ) -> Result<(GridMap, AgentPlacement), MapError> {
     const ATTEMPTS: u32 = 1000;
     for _ in 0..ATTEMPTS {
-        let map = generate_map(height, width, density, rng);
+        let map = generate_map(height, width, density, rng)?;
         if let Some(p) = place_agents(&map, agents, rng) {
             return Ok((map, p));
         }
@@ -103,6 +114,14 @@ mod tests {
         let a = generate_instance(10, 10, 0.3, 5, &mut stream(9, "test", 0)).unwrap();
         let b = generate_instance(10, 10, 0.3, 5, &mut stream(9, "test", 0)).unwrap();
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn a_map_whose_cell_count_overflows_u32_is_an_error_not_a_panic() {
+        let e = generate_map(65536, 65536, 0.3, &mut stream(1, "test", 0)).unwrap_err();
+        assert!(e.to_string().contains("4294967296 cells"), "{e}");
+        let e = generate_instance(65536, 65536, 0.3, 4, &mut stream(1, "test", 0)).unwrap_err();
+        assert!(e.to_string().contains("more than the limit"), "{e}");
     }
 
     #[test]

@@ -410,9 +410,17 @@ impl CameraSpec {
                 }
                 CaptureSchedule::EveryMetres(d)
             }
-            ScheduleSpec::Hz(hz) if hz > 0.0 && hz.is_finite() && hz <= 1e6 => {
-                CaptureSchedule::FrameRate(hz)
+            ScheduleSpec::Hz(hz) if hz > crate::limits::CAPTURE_HZ && hz.is_finite() => {
+                return Err(scene.error(
+                    &f("every"),
+                    format!(
+                        "Hz({hz}) is more than the limit of {} frames a second",
+                        crate::limits::CAPTURE_HZ
+                    ),
+                    "use a video rate such as Hz(30.0)",
+                ));
             }
+            ScheduleSpec::Hz(hz) if hz > 0.0 && hz.is_finite() => CaptureSchedule::FrameRate(hz),
             _ => {
                 return Err(scene.error(
                     &f("every"),
@@ -524,6 +532,27 @@ pub fn validate_cameras(scene: &Scene) -> Result<(), SceneError> {
     let mut names: Vec<CameraName> = Vec::new();
     for (i, spec) in scene.cameras.iter().enumerate() {
         let setup = spec.check(i, scene)?;
+        let episode_s = scene.max_steps as f64 * scene.tick_seconds;
+        let frames = match setup.schedule {
+            CaptureSchedule::EveryTicks(k) => scene.max_steps as f64 / k as f64 + 1.0,
+            CaptureSchedule::FrameRate(hz) => hz * episode_s + 1.0,
+            // At most one cell a tick: one capture per `d` metres of it.
+            CaptureSchedule::EveryMetres(d) => {
+                scene.max_steps as f64 * (scene.cell_size as f64 / d as f64).ceil() + 1.0
+            }
+        };
+        if frames > crate::limits::FRAMES_PER_CAMERA as f64 {
+            return Err(scene.error(
+                &format!("cameras[{i}].every"),
+                format!(
+                    "the camera would capture up to {frames:.0} frames in the episode ({} ticks of {} s), more than the limit of {} a camera",
+                    scene.max_steps,
+                    scene.tick_seconds,
+                    crate::limits::FRAMES_PER_CAMERA
+                ),
+                "capture less often (a larger Ticks(k), Metres(d) or a lower Hz) or shorten max_steps",
+            ));
+        }
         if let Some(j) = names.iter().position(|n| *n == setup.name) {
             return Err(scene.error(
                 &format!("cameras[{i}].name"),

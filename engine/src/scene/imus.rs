@@ -203,6 +203,18 @@ pub fn validate_imus(scene: &Scene) -> Result<(), SceneError> {
                     "use e.g. 100, 200 or 400 (Hz)",
                 ));
             }
+            let samples = m.rate_hz * scene.max_steps as f64 * scene.tick_seconds;
+            if samples > crate::limits::IMU_SAMPLES as f64 {
+                return Err(scene.error(
+                    &field("rate"),
+                    format!(
+                        "the {} would take {samples:.0} samples in the episode, more than the limit of {}",
+                        kind.field(),
+                        crate::limits::IMU_SAMPLES
+                    ),
+                    "lower the rate or shorten the episode (max_steps × tick_seconds)",
+                ));
+            }
             let period = m.period_ns();
             if !(m.jitter_ns.is_finite() && m.jitter_ns >= 0.0 && m.jitter_ns <= period / 4.0) {
                 return Err(scene.error(
@@ -265,6 +277,38 @@ pub fn validate_imus(scene: &Scene) -> Result<(), SceneError> {
                 &format!("imus[{i}].agents"),
                 "the agent list is empty",
                 "list agent ids, e.g. Agents([0, 2]), or write All",
+            ));
+        }
+    }
+    // One IMU an agent: a recording holds one IMU stream per robot, and a second entry for
+    // the same robot would be silently dropped or mixed in.
+    for (i, spec) in scene.imus.iter().enumerate() {
+        for (j, earlier) in scene.imus[..i].iter().enumerate() {
+            let shared = match (&earlier.agents, &spec.agents) {
+                (MountTargets::All, _) | (_, MountTargets::All) => Some("every agent".to_string()),
+                (MountTargets::Agents(a), MountTargets::Agents(b)) => b
+                    .iter()
+                    .find(|id| a.contains(id))
+                    .map(|id| format!("agent {id}")),
+            };
+            if let Some(who) = shared {
+                return Err(scene.error(
+                    &format!("imus[{i}].agents"),
+                    format!("{who} already carries the IMU of imus[{j}]; an agent carries one IMU"),
+                    "give each agent one entry (list disjoint ids in Agents([...]))",
+                ));
+            }
+        }
+        if let MountTargets::Agents(list) = &spec.agents
+            && let Some((_, id)) = list
+                .iter()
+                .enumerate()
+                .find(|(k, id)| list[..*k].contains(id))
+        {
+            return Err(scene.error(
+                &format!("imus[{i}].agents"),
+                format!("agent {id} is listed twice; an agent carries one IMU"),
+                "list each agent id once",
             ));
         }
     }

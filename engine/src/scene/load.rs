@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::error::{SceneError, display_file, message_and_fix};
 use super::locate::{locate, parse_path};
-use super::model::{AgentsSpec, MapSpec, PolicySpec, Scene, SceneSource};
+use super::model::{AgentsSpec, MapSpec, ObstacleSpec, PolicySpec, Scene, SceneSource};
 use crate::fov::Fov;
 use crate::grid::GridMap;
 use crate::map::{self, AgentPlacement, MapError, Origin, TestSetInstance};
@@ -186,23 +186,105 @@ impl Scene {
         Ok(())
     }
 
-    /// Resolves the map and agents and validates them: starts and goals inside the map, on
-    /// free cells, distinct, each goal reachable from its start; FOV smaller than the map.
+    /// Resolves the map and agents and validates them: map and fleet within the limits
+    /// (engine/src/limits.rs), starts and goals inside the map, on free cells (free of the
+    /// obstacles in metres too), distinct, each goal reachable from its start around every
+    /// obstacle; FOV smaller than the map. Random agents are placed on the cells the
+    /// obstacles leave free.
     pub fn instance(&self) -> Result<Instance, SceneError> {
+        if let MapSpec::Random { height, width, .. } = &self.map {
+            crate::limits::check_map_size(*height, *width)
+                .map_err(|(m, fix)| self.error("map", m, fix))?;
+        }
         let (map, provided) = self.resolve_map()?;
+        crate::limits::check_map_size(map.height(), map.width())
+            .map_err(|(m, fix)| self.error("map", m, fix))?;
         self.fov
             .fits(map.height(), map.width())
             .map_err(|e| self.error("fov", e.to_string(), e.fix()))?;
+        // Agents are placed and checked on the grid the obstacles in metres leave free, as
+        // the world's occupancy grid will be once they are rasterised.
+        let occupied = self.occupancy(&map)?;
         let agents = match (&self.agents, provided) {
             (Some(_), Some(_)) => {
                 return Err(self.error("agents", "the test-set map already provides the agents", "remove the `agents` field"));
             }
             (None, Some(p)) => p,
             (None, None) => return Err(self.error("agents", "the scene has no agents", "add `agents: Explicit([...])`, `agents: Random(16)` or `agents: Scen(file: \"…\", count: N)`")),
-            (Some(spec), None) => self.resolve_agents(spec, &map)?,
+            (Some(spec), None) => {
+                // The fleet's size is checked before any agent is placed.
+                let n = match spec {
+                    AgentsSpec::Explicit(list) => list.len(),
+                    AgentsSpec::Random(n) => *n,
+                    AgentsSpec::Scen { count, .. } => *count,
+                };
+                crate::limits::check_agents(n, map.len() as u64)
+                    .map_err(|(m, fix)| self.error("agents", m, fix))?;
+                self.resolve_agents(spec, &occupied)?
+            }
         };
-        self.validate_agents(&map, &agents)?;
+        crate::limits::check_agents(agents.starts.len(), map.len() as u64)
+            .map_err(|(m, fix)| self.error("agents", m, fix))?;
+        self.validate_agents(&occupied, &agents)?;
         Ok(Instance { map, agents })
+    }
+
+    /// `map` with the cells the scene's obstacles in metres block; each obstacle must lie
+    /// within [`crate::limits::OBSTACLE_MARGIN_M`] of the map.
+    pub fn occupancy(&self, map: &GridMap) -> Result<GridMap, SceneError> {
+        if self.obstacles.is_empty() {
+            return Ok(map.clone());
+        }
+        let world = self.world_config(map);
+        let margin = crate::limits::OBSTACLE_MARGIN_M;
+        let (w, h) = (
+            map.width() as f64 * self.cell_size as f64,
+            map.height() as f64 * self.cell_size as f64,
+        );
+        let mut occupied = map.clone();
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let (lo, hi) = match o {
+                ObstacleSpec::Box { min, max, .. } => (*min, *max),
+                ObstacleSpec::Circle { center, radius, .. } => (
+                    (center.0 - radius, center.1 - radius),
+                    (center.0 + radius, center.1 + radius),
+                ),
+            };
+            let inside = lo.0 as f64 >= -margin
+                && lo.1 as f64 >= -margin
+                && hi.0 as f64 <= w + margin
+                && hi.1 as f64 <= h + margin;
+            if !inside {
+                return Err(self.error(
+                    &format!("obstacles[{i}]"),
+                    format!(
+                        "the obstacle spans x {}..{} m, y {}..{} m, more than {margin} m beyond the map (x 0..{w} m, y 0..{h} m)",
+                        lo.0, hi.0, lo.1, hi.1
+                    ),
+                    "place obstacles on the map (metres, x along the columns, y up the map from the bottom edge)",
+                ));
+            }
+            crate::sync::rasterize_obstacle(&mut occupied, &world, &o.obstacle());
+        }
+        Ok(occupied)
+    }
+
+    fn world_config(&self, map: &GridMap) -> crate::resources::WorldConfig {
+        crate::resources::WorldConfig {
+            cell_size: self.cell_size,
+            rows: map.height(),
+            room_height: self.room_height,
+        }
+    }
+
+    /// The first obstacle in metres that blocks `cell`, if any.
+    fn obstacle_on(&self, map: &GridMap, cell: crate::grid::Cell) -> Option<usize> {
+        let world = self.world_config(map);
+        self.obstacles.iter().position(|o| {
+            let mut one = GridMap::new(map.height(), map.width());
+            crate::sync::rasterize_obstacle(&mut one, &world, &o.obstacle());
+            one.is_blocked(cell)
+        })
     }
 
     fn resolve_map(&self) -> Result<(GridMap, Option<AgentPlacement>), SceneError> {
@@ -265,15 +347,17 @@ impl Scene {
                         "use e.g. 0.3",
                     ));
                 }
-                Ok((
-                    map::generate_map(
-                        *height,
-                        *width,
-                        *density,
-                        &mut stream(self.seed, "scene.map", 0),
-                    ),
-                    None,
-                ))
+                let map = map::generate_map(
+                    *height,
+                    *width,
+                    *density,
+                    &mut stream(self.seed, "scene.map", 0),
+                )
+                .map_err(|e| match e {
+                    MapError::TooLarge { message, fix } => self.error("map", message, fix),
+                    e => e.into(),
+                })?;
+                Ok((map, None))
             }
             MapSpec::TestSet {
                 dir,
@@ -328,6 +412,13 @@ impl Scene {
                 })
             }
             AgentsSpec::Scen { file, count } => {
+                if *count == 0 {
+                    return Err(self.error(
+                        "agents.count",
+                        "count: 0 takes no agent from the scenario, and a fleet of none is solved before it starts",
+                        "use a positive count, e.g. count: 16",
+                    ));
+                }
                 let path = self.resolve_path(file);
                 let entries = match map::read_scen(&path) {
                     Ok(e) => e,
@@ -352,7 +443,34 @@ impl Scene {
                     ));
                 }
                 let origin = Origin::File(path.clone());
+                // The map a line names: a .scen written for another map of the same size
+                // would give starts and goals that mean nothing on this one.
+                let map_name = match &self.map {
+                    MapSpec::File(f) => Path::new(f)
+                        .file_name()
+                        .map(|n| n.to_string_lossy().into_owned()),
+                    _ => None,
+                };
                 for e in &entries[..*count] {
+                    let named = Path::new(&e.map)
+                        .file_name()
+                        .map(|n| n.to_string_lossy().into_owned());
+                    if let (Some(ours), Some(named)) = (&map_name, named)
+                        && !e.map.is_empty()
+                        && *ours != named
+                    {
+                        return Err(MapError::Syntax {
+                            origin: origin.clone(),
+                            line: e.line,
+                            col: 1,
+                            message: format!(
+                                "the line is for the map {named} but the scene's map is {ours}"
+                            ),
+                            fix: "use the .scen file that belongs to the map (or the map it names)"
+                                .into(),
+                        }
+                        .into());
+                    }
                     if e.width != map.width() || e.height != map.height() {
                         return Err(MapError::Syntax {
                             origin: origin.clone(),
@@ -409,11 +527,21 @@ impl Scene {
                     ));
                 }
                 if map.is_blocked(*cell) {
-                    return Err(self.error(
-                        &self.agent_field(i, what),
-                        format!("{what} {cell}{} is on an obstacle", where_(i)),
-                        "move it to a free cell ('.')",
-                    ));
+                    return Err(match self.obstacle_on(map, *cell) {
+                        Some(k) => self.error(
+                            &self.agent_field(i, what),
+                            format!(
+                                "{what} {cell}{} is under obstacles[{k}] (the obstacles in metres block every cell they overlap)",
+                                where_(i)
+                            ),
+                            format!("move the {what} to a free cell, or move or shrink obstacles[{k}]"),
+                        ),
+                        None => self.error(
+                            &self.agent_field(i, what),
+                            format!("{what} {cell}{} is on an obstacle", where_(i)),
+                            "move it to a free cell ('.')",
+                        ),
+                    });
                 }
             }
             if let Some(j) = start_of.insert(*s, i) {
@@ -435,9 +563,17 @@ impl Scene {
         let (component, _) = map.components();
         for (i, (s, g)) in agents.starts.iter().zip(&agents.goals).enumerate() {
             if component[map.index(*s)] != component[map.index(*g)] {
+                let around = if self.obstacles.is_empty() {
+                    ""
+                } else {
+                    " (the obstacles in metres included)"
+                };
                 return Err(self.error(
                     &self.agent_field(i, "goal"),
-                    format!("goal {g}{} cannot be reached from start {s}", where_(i)),
+                    format!(
+                        "goal {g}{} cannot be reached from start {s}{around}",
+                        where_(i)
+                    ),
                     "put start and goal in the same connected free area",
                 ));
             }

@@ -242,6 +242,41 @@ pub enum ObstacleSpec {
     },
 }
 
+impl ObstacleSpec {
+    /// The obstacle entity's component.
+    pub fn obstacle(&self) -> crate::components::Obstacle {
+        use crate::components::{Obstacle, ObstacleShape};
+        match self {
+            ObstacleSpec::Box {
+                min,
+                max,
+                height,
+                material,
+            } => Obstacle {
+                shape: ObstacleShape::Box {
+                    min: glam::Vec2::new(min.0, min.1),
+                    max: glam::Vec2::new(max.0, max.1),
+                },
+                height: *height,
+                material: material.clone(),
+            },
+            ObstacleSpec::Circle {
+                center,
+                radius,
+                height,
+                material,
+            } => Obstacle {
+                shape: ObstacleShape::Circle {
+                    center: glam::Vec2::new(center.0, center.1),
+                    radius: *radius,
+                },
+                height: *height,
+                material: material.clone(),
+            },
+        }
+    }
+}
+
 /// Continuous collision checking.
 #[derive(Clone, Copy, Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -4,11 +4,13 @@
 
 use super::SceneError;
 use super::model::{ObstacleSpec, Scene};
+use crate::limits;
 use crate::resources::RobotModel;
 
 impl Scene {
-    /// Checks the settings that do not need the map.
-    pub(crate) fn validate_settings(&self) -> Result<(), SceneError> {
+    /// Checks the settings that do not need the map (done at load; call it again after
+    /// changing a loaded scene's fields, e.g. `max_steps` from a command-line flag).
+    pub fn validate_settings(&self) -> Result<(), SceneError> {
         self.validate_episode()?;
         self.validate_world()?;
         self.validate_robot()?;
@@ -22,6 +24,17 @@ impl Scene {
     fn validate_episode(&self) -> Result<(), SceneError> {
         if self.max_steps == 0 {
             return Err(self.error("max_steps", "max_steps must be at least 1", "use e.g. 256"));
+        }
+        if self.max_steps > limits::MAX_STEPS {
+            return Err(self.error(
+                "max_steps",
+                format!(
+                    "max_steps {} is more than the limit of {} ticks",
+                    self.max_steps,
+                    limits::MAX_STEPS
+                ),
+                "use a shorter episode, e.g. 256",
+            ));
         }
         Ok(())
     }
@@ -45,7 +58,18 @@ impl Scene {
                 "use e.g. 1.0",
             ));
         }
-        if !(self.room_height > 0.0) {
+        if self.tick_seconds > limits::TICK_SECONDS {
+            return Err(self.error(
+                "tick_seconds",
+                format!(
+                    "tick_seconds {} is more than the limit of {} s",
+                    self.tick_seconds,
+                    limits::TICK_SECONDS
+                ),
+                "use e.g. 1.0",
+            ));
+        }
+        if !(self.room_height > 0.0 && self.room_height.is_finite()) {
             return Err(self.error(
                 "room_height",
                 "room_height must be positive",
@@ -53,7 +77,7 @@ impl Scene {
             ));
         }
         if let Some(h) = self.walls.height
-            && !(h > 0.0)
+            && !(h > 0.0 && h.is_finite())
         {
             return Err(self.error(
                 "walls.height",
@@ -77,24 +101,30 @@ impl Scene {
                 "use e.g. 0.3 for 1 m cells",
             ));
         }
-        if !(r.height > 0.0) {
+        if !(r.height > 0.0 && r.height.is_finite()) {
             return Err(self.error(
                 "robot.height",
                 "the robot height must be positive",
                 "use e.g. 0.5 (metres)",
             ));
         }
-        if !(r.max_speed > 0.0) {
+        if !(r.max_speed > 0.0 && r.max_speed.is_finite()) {
             return Err(self.error(
                 "robot.max_speed",
-                "max_speed must be positive",
+                format!(
+                    "max_speed must be a positive finite speed, found {}",
+                    r.max_speed
+                ),
                 "use e.g. 2.0 (m/s)",
             ));
         }
-        if !(r.max_yaw_rate > 0.0) {
+        if !(r.max_yaw_rate > 0.0 && r.max_yaw_rate.is_finite()) {
             return Err(self.error(
                 "robot.max_yaw_rate",
-                "max_yaw_rate must be positive",
+                format!(
+                    "max_yaw_rate must be a positive finite rate, found {}",
+                    r.max_yaw_rate
+                ),
                 "use e.g. 6.28 (rad/s)",
             ));
         }
@@ -122,6 +152,17 @@ impl Scene {
                 "use e.g. 8",
             ));
         }
+        if self.physics.substeps > limits::SUBSTEPS {
+            return Err(self.error(
+                "physics.substeps",
+                format!(
+                    "{} substeps a tick are more than the limit of {}",
+                    self.physics.substeps,
+                    limits::SUBSTEPS
+                ),
+                "use e.g. 8 (contacts of 1 m moves are found with 8 to 32)",
+            ));
+        }
         Ok(())
     }
 
@@ -133,12 +174,24 @@ impl Scene {
                     min, max, height, ..
                 } => (
                     *height,
-                    min.0 < max.0 && min.1 < max.1,
-                    "a box needs min < max in x and y",
+                    [min.0, min.1, max.0, max.1].iter().all(|v| v.is_finite())
+                        && min.0 < max.0
+                        && min.1 < max.1,
+                    "a box needs finite corners with min < max in x and y",
                 ),
-                ObstacleSpec::Circle { radius, height, .. } => {
-                    (*height, *radius > 0.0, "a circle needs a positive radius")
-                }
+                ObstacleSpec::Circle {
+                    center,
+                    radius,
+                    height,
+                    ..
+                } => (
+                    *height,
+                    center.0.is_finite()
+                        && center.1.is_finite()
+                        && *radius > 0.0
+                        && radius.is_finite(),
+                    "a circle needs a finite centre and a positive finite radius",
+                ),
             };
             if !ok {
                 return Err(self.error(
@@ -147,7 +200,7 @@ impl Scene {
                     "fix the corners or radius (metres)",
                 ));
             }
-            if !(height > 0.0) {
+            if !(height > 0.0 && height.is_finite()) {
                 return Err(self.error(
                     &format!("obstacles[{i}].height"),
                     "obstacle height must be positive",

@@ -36,11 +36,21 @@ impl Plugin for MetricsPlugin {
         // plugins build); the bound is the sum of the starts' distances.
         let starts = &sim.instance().agents.starts;
         let tables = &sim.world().resource::<GoalDistances>().tables;
-        let lb = starts
-            .iter()
-            .zip(tables)
-            .map(|(s, t)| t.get(*s) as u64)
-            .sum();
+        let mut lb = 0u64;
+        for (i, (s, t)) in starts.iter().zip(tables).enumerate() {
+            // Never a sentinel in a record: a goal the obstacles cut off is an error here
+            // (scene files are refused at load; this catches worlds changed in code).
+            let d = t.get(*s);
+            if d == UNREACHABLE {
+                return Err(SimError::Plugin {
+                    plugin: "MetricsPlugin".into(),
+                    message: format!(
+                        "agent {i} cannot reach its goal from its start {s}: the obstacles cut it off; move the goal or the obstacles"
+                    ),
+                });
+            }
+            lb += d as u64;
+        }
         sim.insert_resource(SocLowerBound(lb));
         sim.insert_resource(CommunicationLog::default());
         sim.add_systems(

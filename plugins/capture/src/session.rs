@@ -11,7 +11,9 @@ use bevy_ecs::entity::Entity;
 use panofleet_engine::camera::{
     Camera360, CameraId, CameraName, CaptureSchedule, PerspectiveCamera,
 };
-use panofleet_engine::io::{RunFolder, RunFolderError, same_fingerprint, write_atomic};
+use panofleet_engine::io::{
+    RunFolder, RunFolderError, fingerprint, same_fingerprint, write_atomic,
+};
 use panofleet_engine::prelude::*;
 use panofleet_systems::render::{SemanticLabel, TriangleMesh};
 use serde_json::json;
@@ -115,14 +117,39 @@ pub fn run_capture(
     let out = &options.out;
     let folder = RunFolder::new(out, MANIFEST, FORMAT);
     let mut resumed_complete: BTreeMap<String, u32> = BTreeMap::new();
-    if let Some(m) = folder.open(
+    // Each frame's files with their sizes and hashes, by camera and frame number.
+    let mut files: FileTable = BTreeMap::new();
+    // Held to the end of the capture: a second one into the folder is refused.
+    let (manifest, _lock) = folder.open_locked(
         options.resume,
         "capture",
         same_fingerprint(options.fingerprint),
-    )? && let Some(c) = m["frames"].as_object()
+    )?;
+    if let Some(m) = &manifest
+        && let Some(c) = m["frames"].as_object()
     {
         for (k, v) in c {
             resumed_complete.insert(k.clone(), v.as_u64().unwrap_or(0) as u32);
+        }
+        files = read_file_table(m);
+        // A frame whose files are missing, cut short or changed is rendered again, with
+        // every frame after it (the first damaged frame is where the capture resumes).
+        for (name, done) in resumed_complete.iter_mut() {
+            if let Some(recorded) = files.get(name) {
+                let first_bad = (0..*done).find(|k| {
+                    recorded
+                        .get(k)
+                        .is_some_and(|list| list.iter().any(|f| !f.intact(out)))
+                });
+                if let Some(k) = first_bad {
+                    *done = k;
+                }
+            }
+        }
+        for (name, done) in &resumed_complete {
+            if let Some(recorded) = files.get_mut(name) {
+                recorded.retain(|k, _| k < done);
+            }
         }
     }
 
@@ -160,7 +187,16 @@ pub fn run_capture(
         );
     }
     let max_ticks = sim.resource::<EpisodeConfig>().max_steps;
-    write_manifest(&folder, scene, options, &cams, &BTreeMap::new(), false, 0)?;
+    write_manifest(
+        &folder,
+        scene,
+        options,
+        &cams,
+        &BTreeMap::new(),
+        &files,
+        false,
+        0,
+    )?;
     if let Some(density) = options.ground_truth_density {
         write_ground_truth(sim, out, density, scene.seed)?;
     }
@@ -192,11 +228,26 @@ pub fn run_capture(
                 .into());
             }
             writer.write(f, &parallelism)?;
+            if f.image.is_some() {
+                let list = writer
+                    .frame_files(f)
+                    .iter()
+                    .map(|p| FileRecord::of(out, p))
+                    .collect::<Result<Vec<_>, _>>()?;
+                if !list.is_empty() {
+                    files
+                        .entry(f.camera_name.clone())
+                        .or_default()
+                        .insert(f.frame, list);
+                }
+            }
             *frames.entry(f.camera_name.clone()).or_default() += 1;
         }
         if !captured.is_empty() {
             // Keep the manifest's "frames done" current, so an interruption resumes here.
-            write_manifest(&folder, scene, options, &cams, &frames, false, ticks)?;
+            write_manifest(
+                &folder, scene, options, &cams, &frames, &files, false, ticks,
+            )?;
         }
         progress(&CaptureProgress {
             tick: ticks,
@@ -206,7 +257,7 @@ pub fn run_capture(
         });
     }
     writer.finish()?;
-    write_manifest(&folder, scene, options, &cams, &frames, true, ticks)?;
+    write_manifest(&folder, scene, options, &cams, &frames, &files, true, ticks)?;
     Ok(CaptureSummary {
         ticks,
         frames,
@@ -215,6 +266,94 @@ pub fn run_capture(
         sequences: writer.sequences().map(|s| s.rel.clone()).collect(),
         solved: sim.episode().solved,
     })
+}
+
+/// One file of a captured frame as the manifest records it: the path from the output root,
+/// its size and its FNV-1a hash, so that a resume finds a file deleted, cut short or changed.
+#[derive(Clone, Debug, PartialEq, Eq)]
+struct FileRecord {
+    rel: String,
+    size: u64,
+    hash: u64,
+}
+
+/// Camera name → frame number → the frame's files.
+type FileTable = BTreeMap<String, BTreeMap<u32, Vec<FileRecord>>>;
+
+impl FileRecord {
+    fn of(root: &Path, path: &Path) -> Result<Self, ExportError> {
+        let bytes = std::fs::read(path).map_err(io_err(path))?;
+        let rel = path.strip_prefix(root).unwrap_or(path);
+        Ok(Self {
+            rel: rel.to_string_lossy().replace('\\', "/"),
+            size: bytes.len() as u64,
+            hash: fingerprint(&[&bytes]),
+        })
+    }
+
+    /// Whether the file under `root` is still the one written.
+    fn intact(&self, root: &Path) -> bool {
+        let path = root.join(&self.rel);
+        match std::fs::metadata(&path) {
+            Ok(m) if m.is_file() && m.len() == self.size => {
+                std::fs::read(&path).is_ok_and(|b| fingerprint(&[&b]) == self.hash)
+            }
+            _ => false,
+        }
+    }
+}
+
+fn file_table_json(files: &FileTable) -> serde_json::Value {
+    let cams: serde_json::Map<String, serde_json::Value> = files
+        .iter()
+        .map(|(cam, frames)| {
+            let frames: serde_json::Map<String, serde_json::Value> = frames
+                .iter()
+                .map(|(k, list)| {
+                    let list: Vec<serde_json::Value> = list
+                        .iter()
+                        .map(|f| json!([f.rel, f.size, format!("{:016x}", f.hash)]))
+                        .collect();
+                    (k.to_string(), json!(list))
+                })
+                .collect();
+            (cam.clone(), serde_json::Value::Object(frames))
+        })
+        .collect();
+    serde_json::Value::Object(cams)
+}
+
+/// The manifest's `files` (empty for manifests written before it existed, whose frames are
+/// then checked by their pose files alone).
+fn read_file_table(m: &serde_json::Value) -> FileTable {
+    let mut table = FileTable::new();
+    let Some(cams) = m["files"].as_object() else {
+        return table;
+    };
+    for (cam, frames) in cams {
+        let Some(frames) = frames.as_object() else {
+            continue;
+        };
+        let entry = table.entry(cam.clone()).or_default();
+        for (k, list) in frames {
+            let (Ok(k), Some(list)) = (k.parse::<u32>(), list.as_array()) else {
+                continue;
+            };
+            let records = list
+                .iter()
+                .map(|f| FileRecord {
+                    rel: f[0].as_str().unwrap_or_default().to_string(),
+                    size: f[1].as_u64().unwrap_or(u64::MAX),
+                    hash: f[2]
+                        .as_str()
+                        .and_then(|h| u64::from_str_radix(h, 16).ok())
+                        .unwrap_or(0),
+                })
+                .collect();
+            entry.insert(k, records);
+        }
+    }
+    table
 }
 
 /// For each mounted 360° camera above its carrier's body: the first ERP row that sees the
@@ -281,6 +420,7 @@ fn write_manifest(
     options: &CaptureOptions,
     cams: &[(u32, String, CaptureSchedule, bool, bool)],
     frames: &BTreeMap<String, u32>,
+    files: &FileTable,
     complete: bool,
     ticks: u32,
 ) -> Result<(), RunFolderError> {
@@ -313,6 +453,7 @@ fn write_manifest(
         "ticks": ticks,
         "cameras": cameras,
         "frames": frames,
+        "files": file_table_json(files),
         "labels": labels,
         "ground_truth": options.ground_truth_density.map(|d| json!({
             "mesh": "ground_truth/mesh.ply", "points": "ground_truth/points.ply", "density_per_m2": d

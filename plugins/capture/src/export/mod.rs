@@ -235,6 +235,23 @@ impl CaptureWriter {
             .collect()
     }
 
+    /// Every file a frame's images and poses go to (colour, depth, labels when written, pose
+    /// last), as [`Self::write`] writes them.
+    pub fn frame_files(&self, frame: &CapturedFrame) -> Vec<PathBuf> {
+        let mut out = Vec::new();
+        for (rel, _, r, _) in self.placements(frame) {
+            let dir = self.root.join(rel);
+            let stem = file_stem(r.index);
+            out.push(dir.join("color").join(format!("{stem}.jpg")));
+            out.push(dir.join("depth").join(format!("{stem}.png")));
+            if self.options.labels {
+                out.push(dir.join("labels").join(format!("{stem}.png")));
+            }
+            out.push(dir.join("pose").join(format!("{stem}.txt")));
+        }
+        out
+    }
+
     /// Writes a frame's files (when it carries images) and records it.
     pub fn write(
         &mut self,

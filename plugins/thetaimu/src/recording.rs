@@ -124,7 +124,8 @@ pub fn record(
 ) -> Result<Vec<TrackSummary>, RecordingError> {
     let session_options = &options.session;
     let folder = RunFolder::new(&session_options.out, MANIFEST, FORMAT);
-    folder.open(
+    // Held to the end of the recording: a second one into the folder is refused.
+    let (_, _lock) = folder.open_locked(
         session_options.resume,
         "recording",
         same_fingerprint(options.fingerprint),

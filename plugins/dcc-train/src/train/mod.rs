@@ -70,6 +70,9 @@ pub enum TrainError {
     /// The checkpointed replay buffer.
     #[error(transparent)]
     Replay(#[from] crate::replay::ReplayFileError),
+    /// Another run trains into the same folder.
+    #[error(transparent)]
+    Lock(#[from] panofleet_engine::io::LockError),
 }
 
 /// Progress callbacks (the CLI draws a bar).
@@ -93,12 +96,16 @@ pub struct Trainer {
     state: RunState,
     started: Instant,
     wall_before: f64,
+    /// The run folder's lock, held while the trainer lives: two trainings into one folder
+    /// would overwrite each other's checkpoints and logs.
+    _lock: panofleet_engine::io::FolderLock,
 }
 
 impl Trainer {
     /// A run for `config` into `out`; resumes from `out/checkpoint` when it exists.
     pub fn new(config: TrainConfig, out: &Path, init: Option<&Path>) -> Result<Self, TrainError> {
         std::fs::create_dir_all(out).map_err(io_err(out))?;
+        let lock = panofleet_engine::io::FolderLock::acquire(out)?;
         let files = RunFiles {
             dir: out.to_path_buf(),
         };
@@ -172,6 +179,7 @@ impl Trainer {
             state,
             started: Instant::now(),
             wall_before,
+            _lock: lock,
         })
     }
 
@@ -352,6 +360,22 @@ mod tests {
         let d = std::env::temp_dir().join(format!("panofleet-train-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         d
+    }
+
+    #[test]
+    fn a_second_training_into_one_folder_is_refused_while_the_first_runs() {
+        let c = tiny("x");
+        let d = dir("locked");
+        let first = Trainer::new(c.clone(), &d, None).unwrap();
+        let e = Trainer::new(c.clone(), &d, None).err().expect("refused");
+        assert!(matches!(e, TrainError::Lock(_)), "{e}");
+        assert!(e.to_string().contains("in use by another run"), "{e}");
+        drop(first);
+        assert!(
+            Trainer::new(c, &d, None).is_ok(),
+            "free once the first has ended"
+        );
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]

@@ -23,7 +23,7 @@ pub mod weights;
 pub use architecture::DccArchitecture;
 pub use network::{Counterfactuals, DccBuffers, DccNetwork, StepInput};
 pub use policy::{
-    DccPlugin, DccPolicy, DccRole, DccRuntime, DccSettings, DccSystems, HiddenState,
-    default_weights_path,
+    DccPlugin, DccPolicy, DccRole, DccRuntime, DccSettings, DccSystems, DccWeightsFile,
+    HiddenState, default_weights_path, weights_search_path,
 };
 pub use weights::{DccWeights, WeightsError};

@@ -46,17 +46,59 @@ fn present<'de, D: serde::Deserializer<'de>, T: Deserialize<'de>>(
     T::deserialize(d).map(Some)
 }
 
-/// The shipped weights for window side `fov`: `plugins/dcc/weights/fov{fov}.safetensors`
-/// relative to the working directory when it exists there, else in this crate's folder.
-pub fn default_weights_path(fov: Fov) -> PathBuf {
-    let relative = Path::new("plugins/dcc/weights").join(format!("fov{fov}.safetensors"));
-    if relative.exists() {
-        return relative;
+/// The folders searched for the shipped weights, in order: `$PANOFLEET_WEIGHTS` when set;
+/// beside the installed program (`<bin>/weights/`, `<bin>/../share/panofleet/weights/`);
+/// this crate's own `weights/` folder in the source tree the program was built from. The
+/// working directory is never searched: a `plugins/dcc/weights/` planted there must not
+/// shadow the weights that ship with the program.
+pub fn weights_search_path() -> Vec<PathBuf> {
+    let mut dirs = Vec::new();
+    if let Some(d) = std::env::var_os("PANOFLEET_WEIGHTS").filter(|d| !d.is_empty()) {
+        dirs.push(PathBuf::from(d));
     }
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("weights")
-        .join(format!("fov{fov}.safetensors"));
-    if shipped.exists() { shipped } else { relative }
+    if let Some(bin) = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(Path::to_path_buf))
+    {
+        dirs.push(bin.join("weights"));
+        dirs.push(bin.join("../share/panofleet/weights"));
+    }
+    dirs.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("weights"));
+    dirs
+}
+
+/// The shipped weights for window side `fov`: `fov{fov}.safetensors` in the first folder of
+/// [`weights_search_path`] that has it (else the path it would have in the source tree).
+pub fn default_weights_path(fov: Fov) -> PathBuf {
+    let name = format!("fov{fov}.safetensors");
+    let dirs = weights_search_path();
+    dirs.iter()
+        .map(|d| d.join(&name))
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| dirs[dirs.len() - 1].join(&name))
+}
+
+/// The weights file the DCC policy of a world loaded (a resource, for summaries).
+#[derive(Resource, Clone, Debug, PartialEq, Eq)]
+pub struct DccWeightsFile(pub PathBuf);
+
+/// [`DccPlugin`] built by the `Dcc(...)` factory: also records which file it loaded.
+struct LoadedDcc {
+    plugin: DccPlugin,
+    file: PathBuf,
+}
+
+impl Plugin for LoadedDcc {
+    fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
+        self.plugin.build(sim)?;
+        let file = std::fs::canonicalize(&self.file).unwrap_or_else(|_| self.file.clone());
+        sim.insert_resource(DccWeightsFile(file));
+        Ok(())
+    }
+
+    fn name(&self) -> &str {
+        self.plugin.name()
+    }
 }
 
 /// Networks already built, by file (path, length, modification time) and fov, so that many
@@ -150,11 +192,14 @@ impl PolicyFactory for DccPolicy {
         let network = load_network(&path, fov).map_err(|e| {
             PolicyRefusal::new(e.to_string(), "see docs/dcc.md for the weight format")
         })?;
-        Ok(Box::new(DccPlugin {
-            network,
-            scope: settings.communication,
-            epsilon: settings.epsilon,
-            role: DccRole::Acts,
+        Ok(Box::new(LoadedDcc {
+            plugin: DccPlugin {
+                network,
+                scope: settings.communication,
+                epsilon: settings.epsilon,
+                role: DccRole::Acts,
+            },
+            file: path,
         }))
     }
 }

@@ -16,6 +16,22 @@ use crate::architecture::{DccArchitecture, HIDDEN, POSITION_EMBEDDING};
 /// A weight file that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum WeightsError {
+    /// A tensor holds NaN or an infinity: the network would play on garbage.
+    #[error(
+        "{file}: tensor {tensor} holds {count} values that are not finite (the first, {value}, at index {index}); the weights are broken (a diverged training run?): use another file or retrain"
+    )]
+    NonFinite {
+        /// The file.
+        file: PathBuf,
+        /// The tensor.
+        tensor: String,
+        /// How many of its values are NaN or infinite.
+        count: usize,
+        /// The first such value.
+        value: f32,
+        /// Its index in the tensor (row-major).
+        index: usize,
+    },
     /// The file does not exist or cannot be read.
     #[error("{file}: cannot read DCC weights: {source}; {fix}")]
     Read {
@@ -177,6 +193,15 @@ impl DccWeights {
                 .chunks_exact(4)
                 .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
                 .collect();
+            if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+                return Err(WeightsError::NonFinite {
+                    file: file.to_path_buf(),
+                    count: values.iter().filter(|v| !v.is_finite()).count(),
+                    value: values[index],
+                    index,
+                    tensor: name,
+                });
+            }
             tensors.insert(name, values);
         }
         Ok(Self {
@@ -357,6 +382,34 @@ mod tests {
             matches!(e, WeightsError::Shape { ref tensor, .. } if tensor == "state.bias"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn non_finite_weights_are_refused_naming_the_tensor() {
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let mut w = DccWeights::random(fov(3), 0);
+            let t = w.get_mut("adv.bias").unwrap();
+            t[1] = bad;
+            let bytes = w.to_bytes().unwrap();
+            let e = DccWeights::from_bytes(&bytes, fov(3), Path::new("w.safetensors")).unwrap_err();
+            let msg = e.to_string();
+            assert!(
+                matches!(e, WeightsError::NonFinite { ref tensor, index: 1, count: 1, .. } if tensor == "adv.bias"),
+                "{msg}"
+            );
+            assert!(
+                msg.contains("w.safetensors") && msg.contains("not finite"),
+                "{msg}"
+            );
+        }
+        // All of them NaN: the first tensor in name order is named, with its count.
+        let mut w = DccWeights::random(fov(3), 0);
+        for t in w.tensors.values_mut() {
+            t.iter_mut().for_each(|v| *v = f32::NAN);
+        }
+        let bytes = w.to_bytes().unwrap();
+        let e = DccWeights::from_bytes(&bytes, fov(3), Path::new("w")).unwrap_err();
+        assert!(matches!(e, WeightsError::NonFinite { .. }), "{e}");
     }
 
     impl DccWeights {

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use panofleet_systems::metrics::{EpisodeKey, EpisodeRecord, GroupSummary};
 
+use super::spec::Shard;
 use super::store::{self, Manifest, SweepSettings};
 use super::{BenchError, describe_settings, rewrite_outputs};
 
@@ -19,6 +20,8 @@ pub struct MergeReport {
     pub conflicts: usize,
     /// Torn last lines skipped in the inputs.
     pub torn_lines: usize,
+    /// Shards of the sweep that none of the folders holds (the merge is then incomplete).
+    pub missing_shards: Vec<Shard>,
     /// Summary rows written.
     pub summary: Vec<GroupSummary>,
     /// Plot files written.
@@ -40,12 +43,26 @@ pub fn merge(out: &Path, inputs: &[PathBuf], plots: bool) -> Result<MergeReport,
     let mut records: Vec<EpisodeRecord> = Vec::new();
     let mut index: std::collections::HashMap<EpisodeKey, usize> = Default::default();
     let (mut duplicates, mut conflicts, mut torn_lines) = (0, 0, 0);
+    // The merged folder is written by one merge at a time, and no input is still being
+    // written by a bench (its records would be missed).
+    let _lock = store::run_folder(out).lock()?;
     let mut folders: Vec<PathBuf> = Vec::new();
     if store::read_manifest(out)?.is_some() {
         folders.push(out.to_path_buf());
     }
     folders.extend(inputs.iter().cloned());
+    let mut shards: Vec<Shard> = Vec::new();
+    let mut whole = false;
     for dir in &folders {
+        if dir.as_path() != out
+            && let Some(holder) = panofleet_engine::io::live_holder(dir)
+        {
+            return Err(BenchError::Data {
+                path: dir.clone(),
+                message: format!("the folder is still being written by {holder}"),
+                fix: "merge once that run has finished".into(),
+            });
+        }
         let manifest = store::read_manifest(dir)?.ok_or_else(|| BenchError::Data {
             path: dir.clone(),
             message: format!(
@@ -70,6 +87,11 @@ pub fn merge(out: &Path, inputs: &[PathBuf], plots: bool) -> Result<MergeReport,
             }
             Some(_) => {}
         }
+        match manifest.shard {
+            Some(s) => shards.push(s),
+            None if manifest.merged.is_empty() => whole = true,
+            None => shards.extend(manifest.merged.iter().copied()),
+        }
         let loaded = store::read_episodes(&dir.join(store::EPISODES_FILE), false)?;
         torn_lines += usize::from(loaded.torn_bytes > 0);
         duplicates += loaded.duplicates;
@@ -93,13 +115,35 @@ pub fn merge(out: &Path, inputs: &[PathBuf], plots: bool) -> Result<MergeReport,
         path: out.to_path_buf(),
         source,
     })?;
-    store::write_manifest(out, &Manifest::new(settings, None))?;
+    shards.sort_by_key(|s| (s.count, s.index));
+    shards.dedup();
+    // Every shard count seen must have all its shards (unless a whole sweep is among the
+    // folders, which holds every episode itself).
+    let mut missing = Vec::new();
+    if !whole {
+        let mut counts: Vec<usize> = shards.iter().map(|s| s.count).collect();
+        counts.dedup();
+        for count in counts {
+            for index in 1..=count {
+                let s = Shard { index, count };
+                if !shards.contains(&s) {
+                    missing.push(s);
+                }
+            }
+        }
+    }
+    let mut manifest = Manifest::new(settings, None);
+    if !whole {
+        manifest.merged = shards;
+    }
+    store::write_manifest(out, &manifest)?;
     let (summary, plots) = rewrite_outputs(out, &mut records, plots)?;
     Ok(MergeReport {
         records: records.len(),
         duplicates,
         conflicts,
         torn_lines,
+        missing_shards: missing,
         summary,
         plots,
     })

@@ -291,6 +291,7 @@ pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
         });
     }
     let settings = config.settings();
+    // Refused at once when the folder holds another sweep; checked again under the lock.
     check_manifest(&config.out, &settings)?;
     let agents = config
         .agents
@@ -314,6 +315,20 @@ pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
     }
     policies::check_fovs(&config.fovs, &tasks)?;
     let policies = policies::resolve_policies(&config.policies, &config.fovs)?;
+    let sweep = tasks.len() as u128 * policies.len() as u128 * config.fovs.len() as u128;
+    if sweep > panofleet_engine::limits::SWEEP_EPISODES as u128 {
+        return Err(BenchError::Argument {
+            flag: "--instances".into(),
+            message: format!(
+                "the sweep has {sweep} episodes ({} instances × {} policies × {} FOVs), more than the limit of {}",
+                tasks.len(),
+                policies.len(),
+                config.fovs.len(),
+                panofleet_engine::limits::SWEEP_EPISODES
+            ),
+            fix: "select fewer instances, agent counts, policies or FOVs, or run the parts into separate folders and merge them".into(),
+        });
+    }
     let mut episodes: Vec<Episode> = Vec::new();
     for task in &tasks {
         for policy in &policies {
@@ -346,22 +361,49 @@ pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
             .map(|(_, e)| e)
             .collect();
     }
-    std::fs::create_dir_all(&config.out).map_err(|source| BenchError::Write {
-        path: config.out.clone(),
-        source,
-    })?;
-    store::write_manifest(&config.out, &Manifest::new(settings, config.shard))?;
+    // One run at a time in a folder: a second one would append beside this one and both
+    // would rewrite the file from what they loaded, losing the other's records.
+    let _lock = store::run_folder(&config.out).lock()?;
+    check_manifest(&config.out, &settings)?;
     let jsonl = config.out.join(store::EPISODES_FILE);
     let loaded = store::read_episodes(&jsonl, true)?;
-    let done: std::collections::HashSet<EpisodeKey> =
-        loaded.records.iter().map(EpisodeRecord::key).collect();
+    let done: std::collections::HashMap<EpisodeKey, &EpisodeRecord> =
+        loaded.records.iter().map(|r| (r.key(), r)).collect();
+    // A record of this sweep's episode that was run with other settings (its folder's
+    // sweep.json lost or replaced) is not reused under these.
+    for e in &episodes {
+        if let Some(r) = done.get(&e.key) {
+            let max_steps = e.max_steps.unwrap_or(e.task.default_max_steps);
+            let physics = r.physics.unwrap_or(e.physics);
+            if r.seed != e.seed || r.max_steps != max_steps || physics != e.physics {
+                return Err(BenchError::Data {
+                    path: jsonl.clone(),
+                    message: format!(
+                        "it holds {} run with seed {}, max steps {}, physics {}, but this sweep has seed {}, max steps {max_steps}, physics {}",
+                        e.describe(),
+                        r.seed,
+                        r.max_steps,
+                        if physics { "on" } else { "off" },
+                        e.seed,
+                        if e.physics { "on" } else { "off" }
+                    ),
+                    fix:
+                        "use another --out folder, or the flags the folder's records were run with"
+                            .into(),
+                });
+            }
+        }
+    }
+    store::write_manifest(&config.out, &Manifest::new(settings, config.shard))?;
     let planned = episodes.len();
     let pending: Vec<Episode> = episodes
         .into_iter()
-        .filter(|e| !done.contains(&e.key))
+        .filter(|e| !done.contains_key(&e.key))
         .collect();
+    drop(done);
     let skipped = planned - pending.len();
-    let mut records = loaded.records;
+    let torn_bytes = loaded.torn_bytes;
+    drop(loaded);
     let bar = if config.progress {
         indicatif::ProgressBar::new(pending.len() as u64)
     } else {
@@ -384,7 +426,6 @@ pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
             failures += 1;
             bar.set_message(format!("{failures} rejected by the validator"));
         }
-        records.push(record);
         bar.inc(1);
         Ok(())
     });
@@ -392,6 +433,9 @@ pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
     bar.finish_and_clear();
     drop(appender);
     result?;
+    // The file is the record: the summaries come from what it holds now (every line
+    // appended, by this run and before it), not from what was loaded at the start.
+    let mut records = store::read_episodes(&jsonl, false)?.records;
     let (summary, plots) = rewrite_outputs(&config.out, &mut records, config.plots)?;
     Ok(BenchReport {
         planned,
@@ -399,7 +443,7 @@ pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
         skipped,
         records: records.len(),
         validation_failures: failures,
-        torn_bytes: loaded.torn_bytes,
+        torn_bytes,
         elapsed,
         jobs: jobs.min(pending.len().max(1)),
         summary,

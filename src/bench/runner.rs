@@ -86,6 +86,7 @@ impl Episode {
         record.scenario = self.task.scenario.clone();
         record.seed = self.seed;
         record.max_steps = self.max_steps.unwrap_or(self.task.default_max_steps);
+        record.physics = Some(self.physics);
         record.build_ms = build_ms;
         record.run_ms = run_ms;
         let rule = if summary.solved {

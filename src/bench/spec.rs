@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use panofleet_engine::limits;
 use panofleet_engine::prelude::{Fov, PolicySpec};
 
 use super::BenchError;
@@ -72,9 +73,18 @@ pub fn parse_fovs(text: &str) -> Result<Vec<Fov>, BenchError> {
 }
 
 /// Instance numbers: `N` (the first N: 0..N), `A..B` (half-open), `A..=B` (inclusive), or
-/// comma-separated mixtures (`0..10,20,30..=35`). Sorted, without repeats.
+/// comma-separated mixtures (`0..10,20,30..=35`). Sorted, without repeats. At most
+/// [`limits::INSTANCES`] numbers, counted before any is stored.
 pub fn parse_instances(text: &str) -> Result<Vec<u64>, BenchError> {
     const FIX: &str = "write a count (500), a range (0..100 or 1..=12) or a list (0,3,7)";
+    let limit = limits::INSTANCES;
+    let too_many = || {
+        usage(
+            "--instances",
+            format!("{text} selects more than the limit of {limit} instances"),
+            "select fewer, or split the sweep over several runs with --instances ranges",
+        )
+    };
     let mut out = Vec::new();
     for item in text.split(',').map(str::trim) {
         let num = |s: &str| -> Result<u64, BenchError> {
@@ -86,7 +96,8 @@ pub fn parse_instances(text: &str) -> Result<Vec<u64>, BenchError> {
                 )
             })
         };
-        if let Some((a, b)) = item.split_once("..=") {
+        // Each item as a range start..end (end excluded, in u128 so that ..=u64::MAX fits).
+        let (a, end): (u64, u128) = if let Some((a, b)) = item.split_once("..=") {
             let (a, b) = (num(a)?, num(b)?);
             if a > b {
                 return Err(usage(
@@ -95,7 +106,7 @@ pub fn parse_instances(text: &str) -> Result<Vec<u64>, BenchError> {
                     "write START..=END with START ≤ END, e.g. 1..=12",
                 ));
             }
-            out.extend(a..=b);
+            (a, b as u128 + 1)
         } else if let Some((a, b)) = item.split_once("..") {
             let (a, b) = (num(a)?, num(b)?);
             if a >= b {
@@ -105,23 +116,23 @@ pub fn parse_instances(text: &str) -> Result<Vec<u64>, BenchError> {
                     "write START..END with START < END (END is not included), e.g. 0..100",
                 ));
             }
-            out.extend(a..b);
+            (a, b as u128)
         } else if text.contains(',') {
-            out.push(num(item)?);
+            let n = num(item)?;
+            (n, n as u128 + 1)
         } else {
             let n = num(item)?;
             if n == 0 {
                 return Err(usage("--instances", "a count of 0 selects nothing", FIX));
             }
-            out.extend(0..n);
+            (0, n as u128)
+        };
+        // Counted before the numbers are stored: `0..=18446744073709551615` must not try to
+        // allocate them.
+        if out.len() as u128 + (end - a as u128) > limit as u128 {
+            return Err(too_many());
         }
-        if out.len() > 100_000_000 {
-            return Err(usage(
-                "--instances",
-                format!("{text} selects more than 10^8 instances"),
-                "select fewer",
-            ));
-        }
+        out.extend((a as u128..end).map(|k| k as u64));
     }
     out.sort_unstable();
     out.dedup();
@@ -308,6 +319,27 @@ mod tests {
         assert!(parse_instances("5..2").is_err());
         assert!(parse_instances("a..b").is_err());
         assert!(parse_instances("0").is_err());
+    }
+
+    #[test]
+    fn huge_instance_sets_are_refused_before_they_are_stored() {
+        for text in [
+            "18446744073709551615",
+            "0..=18446744073709551615",
+            "0..18446744073709551615",
+            "1000000000",
+            "0..10,5..=18446744073709551615",
+        ] {
+            let e = parse_instances(text).unwrap_err().to_string();
+            assert!(
+                e.contains("more than the limit of 10000000 instances"),
+                "{text}: {e}"
+            );
+        }
+        assert_eq!(
+            parse_instances("18446744073709551615..=18446744073709551615").unwrap(),
+            vec![u64::MAX]
+        );
     }
 
     #[test]

@@ -48,12 +48,19 @@ pub struct Manifest {
     pub settings: SweepSettings,
     /// Which shard of the sweep the folder holds (`None`: all of it, or a merge).
     pub shard: Option<Shard>,
+    /// For a merge of shards: the shards it holds (empty: not a merge of shards).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub merged: Vec<Shard>,
 }
 
 impl Manifest {
     /// A manifest for these settings.
     pub fn new(settings: SweepSettings, shard: Option<Shard>) -> Self {
-        Self { settings, shard }
+        Self {
+            settings,
+            shard,
+            merged: Vec::new(),
+        }
     }
 }
 

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use panofleet_engine::map::{
-    AgentPlacement, ScenEntry, TestSetInstance, generate_instance, read_map, read_scen,
-    testset_paths,
+    AgentPlacement, MapError, Origin, ScenEntry, TestSetInstance, generate_instance, read_map,
+    read_scen, testset_paths,
 };
 use panofleet_engine::prelude::{GridMap, Instance};
 use panofleet_engine::rng::stream;
@@ -228,6 +228,20 @@ pub(crate) fn tasks(
             }
             let default: Vec<u64> = (0..500).collect();
             let instances = instances.unwrap_or(&default);
+            let count = sizes.len() as u128 * agents.len() as u128 * instances.len() as u128;
+            let limit = panofleet_engine::limits::SWEEP_EPISODES;
+            if count > limit as u128 {
+                return Err(BenchError::Argument {
+                    flag: "--instances".into(),
+                    message: format!(
+                        "{} sizes × {} agent counts × {} instances are {count} instances, more than the limit of {limit} episodes a sweep",
+                        sizes.len(),
+                        agents.len(),
+                        instances.len()
+                    ),
+                    fix: "select fewer instances or agent counts, or run the parts into separate folders and merge them".into(),
+                });
+            }
             let mut out = Vec::new();
             for &size in sizes {
                 if size < 2 {
@@ -472,6 +486,7 @@ fn movingai_tasks(
                 }
             }
             let max_agents = agents.iter().copied().max().unwrap_or(0);
+            check_scenario(sp, map, &entries[..max_agents.min(entries.len())])?;
             if entries.len() < max_agents {
                 return Err(data_error(
                     sp,
@@ -508,6 +523,75 @@ fn movingai_tasks(
         });
     }
     Ok(out)
+}
+
+/// Checks the lines of a scenario that a sweep uses against its map: starts and goals inside
+/// the map, on free cells, distinct, each goal reachable from its start. An error names the
+/// file and the line (not the policy that would have been built on it).
+fn check_scenario(path: &Path, map: &GridMap, entries: &[ScenEntry]) -> Result<(), BenchError> {
+    let origin = Origin::File(path.to_path_buf());
+    let at = |e: &ScenEntry, message: String, fix: &str| MapError::Syntax {
+        origin: origin.clone(),
+        line: e.line,
+        col: 1,
+        message,
+        fix: fix.into(),
+    };
+    let (component, _) = map.components();
+    let mut starts = std::collections::HashMap::new();
+    let mut goals = std::collections::HashMap::new();
+    for (i, e) in entries.iter().enumerate() {
+        for (cell, what) in [(e.start, "start"), (e.goal, "goal")] {
+            if !map.contains(cell) {
+                return Err(at(
+                    e,
+                    format!(
+                        "the {what} {cell} (agent {i}) is outside the {}x{} map",
+                        map.height(),
+                        map.width()
+                    ),
+                    "use the .scen file that belongs to the map",
+                )
+                .into());
+            }
+            if map.is_blocked(cell) {
+                return Err(at(
+                    e,
+                    format!("the {what} {cell} (agent {i}) is on an obstacle of the map"),
+                    "use the .scen file that belongs to the map",
+                )
+                .into());
+            }
+        }
+        if let Some(j) = starts.insert(e.start, i) {
+            return Err(at(
+                e,
+                format!("agents {j} and {i} both start on {}", e.start),
+                "give every agent its own start",
+            )
+            .into());
+        }
+        if let Some(j) = goals.insert(e.goal, i) {
+            return Err(at(
+                e,
+                format!("agents {j} and {i} share the goal {}", e.goal),
+                "give every agent its own goal",
+            )
+            .into());
+        }
+        if component[map.index(e.start)] != component[map.index(e.goal)] {
+            return Err(at(
+                e,
+                format!(
+                    "the goal {} (agent {i}) cannot be reached from the start {}",
+                    e.goal, e.start
+                ),
+                "use the .scen file that belongs to the map",
+            )
+            .into());
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -53,6 +53,10 @@ pub struct EpisodeRecord {
     pub seed: u64,
     /// Episode length limit, ticks.
     pub max_steps: u32,
+    /// Whether robot bodies were checked for contacts (`None` in records written before
+    /// records carried it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics: Option<bool>,
     /// How the episode went (its `agents` is the episode's agent count).
     #[serde(flatten)]
     pub summary: EpisodeSummary,
@@ -88,6 +92,7 @@ impl EpisodeRecord {
             scenario: None,
             seed: 0,
             max_steps: summary.steps,
+            physics: None,
             collisions: summary.grid_collisions + summary.physical_collisions,
             summary: summary.clone(),
             build_ms: 0.0,

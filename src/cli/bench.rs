@@ -2,12 +2,14 @@
 //! (DCC test set, MovingAI maps, random instances) and writes per-episode records,
 //! summaries and plots (see docs/benchmarking.md).
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args;
 
 use super::CliError;
 use crate::bench::{BenchConfig, Suite, spec, suite};
+use panofleet_engine::limits;
 
 /// Arguments of `panofleet bench`.
 #[derive(Args, Debug)]
@@ -82,10 +84,12 @@ fn parse_sizes(text: &str) -> Result<Vec<u32>, CliError> {
         .map(|s| {
             u32::try_from(s)
                 .ok()
-                .filter(|s| *s <= 65_535)
+                .filter(|s| *s as u64 <= limits::BENCH_MAP_SIDE)
                 .ok_or_else(|| {
                     CliError::Usage(format!(
-                        "--sizes: {s} is too large; use map sides up to 65535"
+                        "--sizes: {s} is more than the limit of {} cells a side (a map of at most {} cells); use smaller maps",
+                        limits::BENCH_MAP_SIDE,
+                        limits::MAP_CELLS
                     ))
                 })
         })
@@ -101,7 +105,14 @@ pub fn config(args: &BenchArgs) -> Result<BenchConfig, CliError> {
         None if args.density.is_some() => "random".into(),
         None => "dcc-testset".into(),
     };
-    let needs_data = suite_name == "dcc-testset" || suite_name == "movingai";
+    // MovingAI maps and scenarios given as files need no data folder.
+    let all_files = args
+        .map
+        .iter()
+        .chain(&args.scen)
+        .all(|f| std::path::Path::new(f).is_file());
+    let needs_data = suite_name == "dcc-testset"
+        || (suite_name == "movingai" && (args.map.is_empty() || !all_files));
     if needs_data && !data.is_dir() {
         return Err(CliError::Usage(format!(
             "--data {}: the data folder does not exist; pass --data DIR (the folder holding dcc-testset/ and movingai/) or set PANOFLEET_SHARED",
@@ -187,7 +198,16 @@ pub fn config(args: &BenchArgs) -> Result<BenchConfig, CliError> {
                 "--jobs 0: at least one episode must run at a time; use --jobs 1 or more".into(),
             ));
         }
+        limits::check_threads("--jobs", j).map_err(CliError::Usage)?;
         c.jobs = j;
+    }
+    if let Some(m) = args.max_steps
+        && m > limits::MAX_STEPS
+    {
+        return Err(CliError::Usage(format!(
+            "--max-steps {m} is more than the limit of {} ticks; use a shorter episode",
+            limits::MAX_STEPS
+        )));
     }
     c.shard = match &args.shard {
         Some(s) => Some(spec::parse_shard(s)?),
@@ -198,13 +218,14 @@ pub fn config(args: &BenchArgs) -> Result<BenchConfig, CliError> {
     Ok(c)
 }
 
-pub fn run(args: BenchArgs) -> Result<(), CliError> {
+pub fn run(args: BenchArgs, w: &mut dyn Write) -> Result<(), CliError> {
     let config = config(&args)?;
     let report = crate::bench::run_bench(&config)?;
     let shard = config
         .shard
         .map_or(String::new(), |s| format!(" (shard {s})"));
-    println!(
+    outln!(
+        w,
         "{} episodes in the sweep{shard}: ran {}, skipped {} already in {}",
         report.planned,
         report.ran,
@@ -212,13 +233,15 @@ pub fn run(args: BenchArgs) -> Result<(), CliError> {
         config.out.display()
     );
     if report.torn_bytes > 0 {
-        println!(
+        outln!(
+            w,
             "trimmed an interrupted last line ({} bytes) from episodes.jsonl; its episode ran again",
             report.torn_bytes
         );
     }
     if report.ran > 0 {
-        println!(
+        outln!(
+            w,
             "{:.2} s for {} episodes: {:.1} episodes/s on {} worker threads",
             report.elapsed.as_secs_f64(),
             report.ran,
@@ -228,7 +251,8 @@ pub fn run(args: BenchArgs) -> Result<(), CliError> {
     }
     let validated: usize = report.summary.iter().map(|r| r.validated).sum();
     let rejected: usize = report.summary.iter().map(|r| r.validation_failures).sum();
-    println!(
+    outln!(
+        w,
         "validator: {validated} episodes checked, {rejected} rejected{}",
         if report.validation_failures > 0 {
             format!(
@@ -239,13 +263,15 @@ pub fn run(args: BenchArgs) -> Result<(), CliError> {
             String::new()
         }
     );
-    println!(
+    outln!(
+        w,
         "wrote {} records, summary.csv, summary.md and {} plot files",
         report.records,
         report.plots.len()
     );
     for r in &report.summary {
-        println!(
+        outln!(
+            w,
             "  {:<22} fov {:>2}  {:<20} {:>4} agents  {:>4} eps  solved {:>5.1}%  success {:>5.1}%  steps {:>6.1}  r' {:.3}",
             r.policy,
             r.fov,

@@ -3,6 +3,7 @@
 //! poses (ScanNet/Atlas folders, nerfstudio transforms, TUM trajectories, stella_vslam
 //! config) and the ground-truth mesh and points; see docs/capture.md.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
@@ -62,7 +63,7 @@ pub struct CaptureArgs {
     quiet: bool,
 }
 
-pub fn run(args: CaptureArgs) -> Result<(), CliError> {
+pub fn run(args: CaptureArgs, w: &mut dyn Write) -> Result<(), CliError> {
     if !(1..=100).contains(&args.jpeg_quality) {
         return Err(CliError::Usage(format!(
             "--jpeg-quality {}: use a value from 1 to 100",
@@ -75,15 +76,18 @@ pub fn run(args: CaptureArgs) -> Result<(), CliError> {
             args.gt_density
         )));
     }
-    if args.max_steps == Some(0) {
-        return Err(CliError::Usage("--max-steps must be at least 1".into()));
+    if let Some(m) = args.max_steps {
+        super::check_max_steps(m)?;
     }
+    panofleet_engine::limits::check_threads("--threads", args.threads).map_err(CliError::Usage)?;
     let mut scene = Scene::load(&args.scene).map_err(SimError::from)?;
     if let Some(s) = args.seed {
         scene.seed = s;
     }
     if let Some(m) = args.max_steps {
         scene.max_steps = m;
+        // The cameras' frame counts depend on the episode's length.
+        scene.validate_settings().map_err(SimError::from)?;
     }
     let write = WriteOptions {
         erp: args.write != Outputs::Views,
@@ -126,18 +130,25 @@ pub fn run(args: CaptureArgs) -> Result<(), CliError> {
         ));
     })?;
     bar.finish_and_clear();
-    println!("scene      {}", args.scene.display());
-    println!("out        {}", args.out.display());
-    println!("ticks      {} (solved: {})", summary.ticks, summary.solved);
+    outln!(w, "scene      {}", args.scene.display());
+    outln!(w, "out        {}", args.out.display());
+    outln!(
+        w,
+        "ticks      {} (solved: {})",
+        summary.ticks,
+        summary.solved
+    );
     for (name, n) in &summary.frames {
-        println!("camera     {name}: {n} frames");
+        outln!(w, "camera     {name}: {n} frames");
     }
-    println!(
+    outln!(
+        w,
         "written    {} frames ({} already on disk)",
-        summary.written, summary.skipped
+        summary.written,
+        summary.skipped
     );
     for s in &summary.sequences {
-        println!("sequence   {s}");
+        outln!(w, "sequence   {s}");
     }
     Ok(())
 }

@@ -283,7 +283,7 @@ fn write_summary(
 }
 
 /// Runs `panofleet inspect`.
-pub fn run(args: InspectArgs) -> Result<(), CliError> {
+pub fn run(args: InspectArgs, w: &mut dyn Write) -> Result<(), CliError> {
     if !(args.gap_factor > 1.0) {
         return Err(CliError::Usage(format!(
             "--gap-factor must be above 1, found {}",
@@ -291,21 +291,12 @@ pub fn run(args: InspectArgs) -> Result<(), CliError> {
         )));
     }
     let rec = read_recording(&args.file).map_err(|e| CliError::Usage(e.to_string()))?;
-    let stdout = std::io::stdout();
-    let mut out = std::io::BufWriter::new(stdout.lock());
+    let mut out = std::io::BufWriter::new(w);
     let result = match args.csv {
         Some(table) => write_csv(&mut out, &rec, table),
         None => write_summary(&mut out, &args.file, &rec, args.gap_factor),
     };
-    match result.and_then(|_| out.flush()) {
-        // A reader that stops early (`| head`) is not an error.
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        other => other,
-    }
-    .map_err(|source| CliError::Write {
-        path: "standard output".into(),
-        source,
-    })
+    result.and_then(|_| out.flush()).map_err(CliError::Output)
 }
 
 #[cfg(test)]

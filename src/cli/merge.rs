@@ -1,6 +1,7 @@
 //! `panofleet merge`: joins bench folders (the shards of a job array) into one, one record
 //! per episode, with the summaries and plots regenerated.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args;
@@ -21,9 +22,10 @@ pub struct MergeArgs {
     no_plots: bool,
 }
 
-pub fn run(args: MergeArgs) -> Result<(), CliError> {
+pub fn run(args: MergeArgs, w: &mut dyn Write) -> Result<(), CliError> {
     let report = crate::bench::merge(&args.out, &args.inputs, !args.no_plots)?;
-    println!(
+    outln!(
+        w,
         "merged {} folders into {}: {} records ({} duplicates dropped{})",
         args.inputs.len(),
         args.out.display(),
@@ -38,13 +40,27 @@ pub fn run(args: MergeArgs) -> Result<(), CliError> {
             String::new()
         }
     );
+    if !report.missing_shards.is_empty() {
+        let list: Vec<String> = report
+            .missing_shards
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        outln!(
+            w,
+            "warning: shards {} are missing: the merged folder holds only part of the sweep; merge again with their folders once they have run",
+            list.join(", ")
+        );
+    }
     if report.torn_lines > 0 {
-        println!(
+        outln!(
+            w,
             "skipped an interrupted last line in {} folders; rerun those shards to complete them",
             report.torn_lines
         );
     }
-    println!(
+    outln!(
+        w,
         "wrote summary.csv, summary.md and {} plot files",
         report.plots.len()
     );

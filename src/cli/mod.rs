@@ -1,5 +1,22 @@
 //! The `panofleet` command line: argument parsing and dispatch of the subcommands (one file
 //! each). It lives in the library so that tests can run it in-process via [`run_with_args`].
+//!
+//! Standard output: every subcommand writes through the writer it is given, so a closed
+//! pipe (`panofleet run scene.ron | head -1`) or a full device is an error value, not a
+//! panic. A closed pipe ends the command quietly with exit code 0, as `head`'s upstream
+//! tools do when they ignore SIGPIPE: the command's outputs are all written before it
+//! prints, so nothing was lost but lines nobody reads. Any other write error (a full disk)
+//! is reported on standard error with exit code 2.
+
+/// `writeln!` to the command's output writer; an error returns [`CliError::Output`].
+macro_rules! outln {
+    ($w:expr) => {
+        writeln!($w).map_err($crate::cli::CliError::Output)?
+    };
+    ($w:expr, $($arg:tt)*) => {
+        writeln!($w, $($arg)*).map_err($crate::cli::CliError::Output)?
+    };
+}
 
 mod bench;
 mod capture;
@@ -8,6 +25,8 @@ mod merge;
 mod run;
 mod thetaimu;
 mod train;
+
+use std::io::Write;
 
 use clap::{Parser, Subcommand};
 
@@ -67,18 +86,57 @@ pub enum CliError {
     /// A capture failed.
     #[error("{0}")]
     Capture(#[from] panofleet_capture::session::CaptureError),
+    /// Standard output could not be written (a full device; a closed pipe ends quietly).
+    #[error("cannot write to standard output: {0}")]
+    Output(std::io::Error),
+}
+
+impl CliError {
+    /// Whether this is the reader of standard output having gone away (`| head`), which
+    /// ends the command quietly.
+    pub fn is_closed_output(&self) -> bool {
+        matches!(self, CliError::Output(e) if e.kind() == std::io::ErrorKind::BrokenPipe)
+    }
+}
+
+/// `--max-steps M`: at least 1 and at most [`panofleet_engine::limits::MAX_STEPS`].
+fn check_max_steps(m: u32) -> Result<(), CliError> {
+    if m == 0 {
+        return Err(CliError::Usage("--max-steps must be at least 1".into()));
+    }
+    if m > panofleet_engine::limits::MAX_STEPS {
+        return Err(CliError::Usage(format!(
+            "--max-steps {m} is more than the limit of {} ticks; use a shorter episode",
+            panofleet_engine::limits::MAX_STEPS
+        )));
+    }
+    Ok(())
+}
+
+/// The exit code of a finished command, with its error (if any) written to `stderr`: 0 on
+/// success and for a closed standard output, 2 for every other error.
+pub fn exit_code(result: &Result<(), CliError>, stderr: &mut dyn Write) -> u8 {
+    match result {
+        Ok(()) => 0,
+        Err(e) if e.is_closed_output() => 0,
+        Err(e) => {
+            // Nothing more can be done when standard error is closed too.
+            let _ = writeln!(stderr, "error: {e}");
+            2
+        }
+    }
 }
 
 /// Runs the command line with the process's arguments; errors are printed, exit code 2.
 pub fn main() -> std::process::ExitCode {
     match Cli::try_parse() {
-        Ok(cli) => match dispatch(cli) {
-            Ok(()) => std::process::ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("error: {e}");
-                std::process::ExitCode::from(2)
-            }
-        },
+        Ok(cli) => {
+            let stdout = std::io::stdout();
+            let mut out = stdout.lock();
+            let result =
+                dispatch(cli, &mut out).and_then(|()| out.flush().map_err(CliError::Output));
+            std::process::ExitCode::from(exit_code(&result, &mut std::io::stderr()))
+        }
         Err(e) => {
             let _ = e.print();
             std::process::ExitCode::from(if e.use_stderr() { 2 } else { 0 })
@@ -87,24 +145,36 @@ pub fn main() -> std::process::ExitCode {
 }
 
 /// Runs the command line with explicit arguments (the first is the program name), as tests
-/// do; argument errors come back as [`CliError::Usage`].
+/// do, printing to standard output; argument errors come back as [`CliError::Usage`].
 pub fn run_with_args<I, T>(args: I) -> Result<(), CliError>
 where
     I: IntoIterator<Item = T>,
     T: Into<std::ffi::OsString> + Clone,
 {
-    let cli = Cli::try_parse_from(args).map_err(|e| CliError::Usage(e.to_string()))?;
-    dispatch(cli)
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    run_with_args_to(args, &mut out)
 }
 
-fn dispatch(cli: Cli) -> Result<(), CliError> {
+/// [`run_with_args`] with the command's standard output going to `out`.
+pub fn run_with_args_to<I, T>(args: I, out: &mut dyn Write) -> Result<(), CliError>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let cli = Cli::try_parse_from(args).map_err(|e| CliError::Usage(e.to_string()))?;
+    dispatch(cli, out)?;
+    out.flush().map_err(CliError::Output)
+}
+
+fn dispatch(cli: Cli, out: &mut dyn Write) -> Result<(), CliError> {
     match cli.command {
-        Command::Run(args) => run::run(args),
-        Command::Bench(args) => bench::run(args),
-        Command::Capture(args) => capture::run(args),
-        Command::Merge(args) => merge::run(args),
-        Command::Inspect(args) => inspect::run(args),
-        Command::Thetaimu(args) => thetaimu::run(args),
-        Command::Train(args) => train::run(args),
+        Command::Run(args) => run::run(args, out),
+        Command::Bench(args) => bench::run(args, out),
+        Command::Capture(args) => capture::run(args, out),
+        Command::Merge(args) => merge::run(args, out),
+        Command::Inspect(args) => inspect::run(args, out),
+        Command::Thetaimu(args) => thetaimu::run(args, out),
+        Command::Train(args) => train::run(args, out),
     }
 }

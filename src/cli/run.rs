@@ -1,6 +1,7 @@
 //! `panofleet run <scene.ron>`: runs a scene headless and prints a summary; optionally
 //! records the trajectory (JSON lines) and renders a PNG or an animated GIF.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -39,7 +40,7 @@ pub struct RunArgs {
 }
 
 /// Runs `panofleet run`.
-pub fn run(args: RunArgs) -> Result<(), CliError> {
+pub fn run(args: RunArgs, w: &mut dyn Write) -> Result<(), CliError> {
     let gif = match &args.render {
         Some(p) => match p
             .extension()
@@ -58,15 +59,15 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         },
         None => false,
     };
+    panofleet_engine::limits::check_threads("--threads", args.threads).map_err(CliError::Usage)?;
     let mut scene = Scene::load(&args.scene).map_err(SimError::from)?;
     if let Some(s) = args.seed {
         scene.seed = s;
     }
     if let Some(m) = args.max_steps {
-        if m == 0 {
-            return Err(CliError::Usage("--max-steps must be at least 1".into()));
-        }
+        super::check_max_steps(m)?;
         scene.max_steps = m;
+        scene.validate_settings().map_err(SimError::from)?;
     }
     let fov = scene.fov;
     let mut sim = Sim::builder(scene)
@@ -125,6 +126,11 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             source,
         })?;
     }
+    // Which network file played (a learned policy's result depends on it).
+    let weights = sim
+        .world()
+        .get_resource::<panofleet_dcc::DccWeightsFile>()
+        .map(|f| f.0.clone());
     let agent_steps = ticks as f64 * summary.agents as f64;
     let rate = agent_steps / wall.as_secs_f64().max(1e-9);
     if args.json {
@@ -132,33 +138,44 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         v["wall_seconds"] = serde_json::json!(wall.as_secs_f64());
         v["agent_steps_per_second"] = serde_json::json!(rate);
         v["policy"] = serde_json::json!(sim.policy_name());
-        println!("{v}");
+        if let Some(f) = &weights {
+            v["weights"] = serde_json::json!(f.display().to_string());
+        }
+        outln!(w, "{v}");
     } else {
-        println!("scene        {}", args.scene.display());
-        println!("policy       {}", sim.policy_name());
-        println!("agents       {}", summary.agents);
-        println!("solved       {}", summary.solved);
-        println!(
+        outln!(w, "scene        {}", args.scene.display());
+        outln!(w, "policy       {}", sim.policy_name());
+        if let Some(f) = &weights {
+            outln!(w, "weights      {}", f.display());
+        }
+        outln!(w, "agents       {}", summary.agents);
+        outln!(w, "solved       {}", summary.solved);
+        outln!(
+            w,
             "at goal      {}/{} ({:.1}%)",
             summary.agents_at_goal,
             summary.agents,
             summary.success_rate * 100.0
         );
-        println!("steps        {}", summary.steps);
-        println!(
+        outln!(w, "steps        {}", summary.steps);
+        outln!(
+            w,
             "sum of costs {} (lower bound {}, ratio {:.3})",
             summary.sum_of_costs,
             summary.soc_lower_bound,
             summary.soc_ratio()
         );
-        println!("makespan     {}", summary.makespan);
-        println!(
+        outln!(w, "makespan     {}", summary.makespan);
+        outln!(
+            w,
             "collisions   {} grid, {} physical",
-            summary.grid_collisions, summary.physical_collisions
+            summary.grid_collisions,
+            summary.physical_collisions
         );
-        println!("comm pairs   {}", summary.comm_pairs);
-        println!("policy time  {:.1} µs/step", summary.step_time_us);
-        println!(
+        outln!(w, "comm pairs   {}", summary.comm_pairs);
+        outln!(w, "policy time  {:.1} µs/step", summary.step_time_us);
+        outln!(
+            w,
             "wall time    {:.3} s ({:.0} agent-steps/s)",
             wall.as_secs_f64(),
             rate

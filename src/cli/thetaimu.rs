@@ -5,6 +5,7 @@
 //! optionally exported for Kalibr / EuRoC tools. A progress bar shows the ticks; `--resume`
 //! reuses the frames an interrupted run left on disk.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
@@ -59,19 +60,27 @@ pub struct ThetaImuArgs {
 }
 
 /// Runs `panofleet thetaimu`.
-pub fn run(args: ThetaImuArgs) -> Result<(), CliError> {
+pub fn run(args: ThetaImuArgs, w: &mut dyn Write) -> Result<(), CliError> {
     if !(args.video_start >= 0.0 && args.video_start.is_finite()) {
         return Err(CliError::Usage(format!(
             "--video-start must be a number of seconds ≥ 0, found {}",
             args.video_start
         )));
     }
+    panofleet_engine::limits::check_threads("--threads", args.threads).map_err(CliError::Usage)?;
     let mut scene = Scene::load(&args.scene).map_err(SimError::from)?;
     if let Some(m) = args.max_steps {
-        if m == 0 {
-            return Err(CliError::Usage("--max-steps must be at least 1".into()));
-        }
+        super::check_max_steps(m)?;
         scene.max_steps = m;
+        scene.validate_settings().map_err(SimError::from)?;
+    }
+    // A video that would start after the episode ends records no frame at all.
+    let episode_s = scene.max_steps as f64 * scene.tick_seconds;
+    if args.video_start >= episode_s {
+        return Err(CliError::Usage(format!(
+            "--video-start {}: the episode lasts {episode_s} s ({} ticks of {} s), so the video would start after it ends and record no frame; use a start below {episode_s} s, or raise --max-steps",
+            args.video_start, scene.max_steps, scene.tick_seconds
+        )));
     }
     let fingerprint = fingerprint(&[
         scene.source.text.as_bytes(),
@@ -108,7 +117,9 @@ pub fn run(args: ThetaImuArgs) -> Result<(), CliError> {
     );
     bar.set_message("recording");
     let summaries = record(&mut sim, &options, &mut |event| match event {
-        RecordingEvent::Note(note) => bar.suspend(|| eprintln!("note: {note}")),
+        RecordingEvent::Note(note) => bar.suspend(|| {
+            let _ = writeln!(std::io::stderr(), "note: {note}");
+        }),
         RecordingEvent::Tick { tick, frames } => {
             bar.set_position(tick as u64);
             bar.set_message(format!("recording ({frames} frames)"));
@@ -122,7 +133,8 @@ pub fn run(args: ThetaImuArgs) -> Result<(), CliError> {
     })?;
     bar.finish_and_clear();
     for s in &summaries {
-        println!(
+        outln!(
+            w,
             "agent {:<3} {}: {} IMU samples ({:.1} Hz), {} frames",
             s.agent,
             s.dir.display(),
@@ -131,14 +143,15 @@ pub fn run(args: ThetaImuArgs) -> Result<(), CliError> {
             s.frames
         );
         match (&s.estimate, s.true_offset_ns) {
-            (Some(Ok(e)), Some(t)) => println!(
+            (Some(Ok(e)), Some(t)) => outln!(
+                w,
                 "          t_s true {t} ns, estimated {} ns, error {:+.3} ms (correlation {:.4})",
                 e.offset_ns,
                 (e.offset_ns - t) as f64 * 1e-6,
                 e.correlation
             ),
             (Some(Err(e)), Some(t)) => {
-                println!("          t_s true {t} ns; not estimated: {e}")
+                outln!(w, "          t_s true {t} ns; not estimated: {e}")
             }
             _ => {}
         }

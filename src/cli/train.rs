@@ -2,6 +2,7 @@
 //! DQN) from a RON config, with a progress bar, resuming from the run folder's checkpoint;
 //! afterwards plots loss, evaluation pass rate and curriculum stage against learner steps.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use clap::Args;
@@ -26,7 +27,7 @@ pub struct TrainArgs {
     quiet: bool,
 }
 
-pub fn run(args: TrainArgs) -> Result<(), CliError> {
+pub fn run(args: TrainArgs, w: &mut dyn Write) -> Result<(), CliError> {
     let config = panofleet_dcc_train::TrainConfig::load(&args.config)
         .map_err(|e| CliError::Usage(e.to_string()))?;
     let out = args
@@ -37,7 +38,14 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
         .init_weights
         .as_ref()
         .map(|w| config.resolve(&args.config, w));
-    train(config, &out, init.as_deref(), args.until_step, args.quiet)
+    train(
+        config,
+        &out,
+        init.as_deref(),
+        args.until_step,
+        args.quiet,
+        w,
+    )
 }
 
 #[cfg(feature = "train")]
@@ -47,6 +55,7 @@ fn train(
     init: Option<&Path>,
     until_step: Option<u64>,
     quiet: bool,
+    w: &mut dyn Write,
 ) -> Result<(), CliError> {
     use panofleet_dcc_train::train::{Progress, Trainer};
 
@@ -73,7 +82,9 @@ fn train(
         b
     };
     if trainer.state().step > 0 {
-        eprintln!(
+        // A closed standard error is no reason to stop training.
+        let _ = writeln!(
+            std::io::stderr(),
             "resuming {} at learner step {}",
             out.display(),
             trainer.state().step
@@ -83,7 +94,8 @@ fn train(
     trainer.run_to(limit, &Bar(bar.clone())).map_err(fail)?;
     bar.finish();
     let s = trainer.state();
-    println!(
+    outln!(
+        w,
         "trained {} learner steps ({} samples, {} episodes) in {:.0} s; weights: {}",
         s.step,
         s.samples,
@@ -92,7 +104,8 @@ fn train(
         out.join("weights.safetensors").display()
     );
     let plots = plot_log(&out.join("log.csv"), &out.join("plots"))?;
-    println!(
+    outln!(
+        w,
         "wrote {} plots under {}",
         plots.len(),
         out.join("plots").display()
@@ -107,6 +120,7 @@ fn train(
     _init: Option<&Path>,
     _until_step: Option<u64>,
     _quiet: bool,
+    _w: &mut dyn Write,
 ) -> Result<(), CliError> {
     Err(CliError::Usage(
         "this panofleet was built without the learner (burn); rebuild with \

@@ -10,6 +10,7 @@ mod dcc_runtime;
 mod determinism;
 mod golden_env;
 mod golden_observations;
+mod hostile;
 mod imu_simulation;
 mod planners;
 mod readme_example;

@@ -41,22 +41,29 @@ struct Scanner<'a> {
 }
 
 impl<'a> Scanner<'a> {
+    fn rest(&self) -> &'a [u8] {
+        self.src.get(self.pos..).unwrap_or(&[])
+    }
+
     fn skip_trivia(&mut self) {
         loop {
-            while self.pos < self.src.len() && self.src[self.pos].is_ascii_whitespace() {
+            // RON's whitespace includes the vertical tab (0x0B), which ASCII's does not.
+            while self.pos < self.src.len()
+                && (self.src[self.pos].is_ascii_whitespace() || self.src[self.pos] == 0x0b)
+            {
                 self.pos += 1;
             }
-            if self.src[self.pos..].starts_with(b"//") {
+            if self.rest().starts_with(b"//") {
                 while self.pos < self.src.len() && self.src[self.pos] != b'\n' {
                     self.pos += 1;
                 }
-            } else if self.src[self.pos..].starts_with(b"/*") {
+            } else if self.rest().starts_with(b"/*") {
                 let mut depth = 0;
                 while self.pos < self.src.len() {
-                    if self.src[self.pos..].starts_with(b"/*") {
+                    if self.rest().starts_with(b"/*") {
                         depth += 1;
                         self.pos += 2;
-                    } else if self.src[self.pos..].starts_with(b"*/") {
+                    } else if self.rest().starts_with(b"*/") {
                         depth -= 1;
                         self.pos += 2;
                         if depth == 0 {
@@ -225,6 +232,12 @@ impl<'a> Scanner<'a> {
             if self.peek() == Some(b',') {
                 self.pos += 1;
             }
+            if self.pos <= start {
+                // A byte this scanner does not know (RON accepted it): step over it rather
+                // than loop on it for ever.
+                items.pop();
+                self.pos = start + 1;
+            }
         }
         items
     }
@@ -288,7 +301,11 @@ pub fn locate(text: &str, path: &[PathSegment]) -> (usize, usize) {
 
 /// 1-based (line, column) of byte offset `offset`.
 pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..offset.min(text.len())];
+    let mut offset = offset.min(text.len());
+    while !text.is_char_boundary(offset) {
+        offset -= 1;
+    }
+    let before = &text[..offset];
     let line = before.matches('\n').count() + 1;
     let col = before.rfind('\n').map_or(before.chars().count(), |nl| {
         before[nl + 1..].chars().count()
@@ -307,6 +324,24 @@ mod tests {
         assert_eq!(locate(TEXT, &parse_path("policy")), (8, 3));
         assert_eq!(locate(TEXT, &parse_path("agents[1].goal")), (6, 21));
         assert_eq!(locate(TEXT, &parse_path("agents[0]")), (5, 5));
+    }
+
+    #[test]
+    fn bytes_the_scanner_does_not_know_end_neither_in_a_loop_nor_a_panic() {
+        // Found by the fuzzer: a vertical tab (RON whitespace) after `Ascii([` looped for ever.
+        let text = "Scene(\n  map: Ascii([\u{b}\"..\", \"..\"]),\n  policy: Greedy(),\n)\n";
+        assert_eq!(locate(text, &parse_path("map[1]")), (2, 22));
+        assert_eq!(locate(text, &parse_path("policy")), (3, 3));
+        for junk in [
+            "#", "\u{b}", "é", "\u{2028}", "\\", "\"", "r#", "'", "/*", "//", "@:",
+        ] {
+            let text = format!("Scene(\n  a: [{junk} 1, 2],\n  b: ({junk}),\n  c: {junk}\n");
+            for path in ["a[1]", "b", "c", "a[9].x", "d"] {
+                let (line, col) = locate(&text, &parse_path(path));
+                assert!(line >= 1 && col >= 1, "{junk:?} {path}");
+            }
+        }
+        assert_eq!(line_col("aé", 2), (1, 2), "an offset inside a character");
     }
 
     #[test]

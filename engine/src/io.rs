@@ -99,6 +99,48 @@ pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     write_atomic(path, |w| w.write_all(bytes))
 }
 
+/// Reads a whole input file (a scene, map, scenario, weights file or recording), refusing one
+/// over [`crate::limits::INPUT_FILE_BYTES`]: a regular file by its size before anything is
+/// read, anything else (`/dev/zero`, a FIFO that never ends) once that many bytes came.
+pub fn read_input(path: &Path) -> std::io::Result<Vec<u8>> {
+    read_at_most(path, crate::limits::INPUT_FILE_BYTES)
+}
+
+fn read_at_most(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let too_large = || {
+        std::io::Error::new(
+            std::io::ErrorKind::FileTooLarge,
+            format!("the file is larger than the limit of {limit} bytes for an input file"),
+        )
+    };
+    let file = std::fs::File::open(path)?;
+    let meta = file.metadata()?;
+    if meta.is_file() && meta.len() > limit {
+        return Err(too_large());
+    }
+    let mut bytes = Vec::with_capacity(if meta.is_file() {
+        meta.len() as usize
+    } else {
+        0
+    });
+    file.take(limit + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(too_large());
+    }
+    Ok(bytes)
+}
+
+/// [`read_input`] as UTF-8 text.
+pub fn read_input_string(path: &Path) -> std::io::Result<String> {
+    String::from_utf8(read_input(path)?).map_err(|_| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "stream did not contain valid UTF-8",
+        )
+    })
+}
+
 /// 64-bit FNV-1a over `parts`, each followed by a separator byte: identifies the inputs of a
 /// resumable run (scene text, options) in its manifest.
 pub fn fingerprint(parts: &[&[u8]]) -> u64 {
@@ -769,6 +811,22 @@ mod tests {
         assert_eq!(temporary_owner("a.17.tmp"), None);
         assert_eq!(temporary_owner("..17.tmp"), None);
         drop(_lock);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn an_endless_input_is_cut_off_at_the_limit() {
+        // /dev/zero never ends; read whole it would take all memory.
+        if Path::new("/dev/zero").exists() {
+            let e = read_at_most(Path::new("/dev/zero"), 1 << 16).unwrap_err();
+            assert_eq!(e.kind(), std::io::ErrorKind::FileTooLarge, "{e}");
+        }
+        let dir = scratch("input");
+        std::fs::write(dir.join("a.txt"), "text").unwrap();
+        assert_eq!(read_input_string(&dir.join("a.txt")).unwrap(), "text");
+        std::fs::write(dir.join("b.bin"), [0xff, 0xfe]).unwrap();
+        assert!(read_input_string(&dir.join("b.bin")).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -29,7 +29,7 @@ pub struct ScenEntry {
 }
 
 fn read(path: &Path) -> Result<String, MapError> {
-    std::fs::read_to_string(path).map_err(|source| MapError::Io {
+    crate::io::read_input_string(path).map_err(|source| MapError::Io {
         path: path.to_path_buf(),
         source,
     })

@@ -44,7 +44,7 @@ impl Scene {
 
     /// Reads a scene file, expanding `${VAR}` in its paths from `vars` then the environment.
     pub fn load_with(path: &Path, vars: &PathVars) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        let text = crate::io::read_input_string(path).map_err(|source| SceneError::Io {
             path: path.to_path_buf(),
             source,
         })?;

@@ -130,11 +130,12 @@ pub struct DccWeights {
 impl DccWeights {
     /// Reads and checks a safetensors file for window side `fov`. Extra tensors are ignored.
     pub fn load(path: &Path, fov: Fov) -> Result<Self, WeightsError> {
-        let bytes = std::fs::read(path).map_err(|source| WeightsError::Read {
-            file: path.to_path_buf(),
-            source,
-            fix: "check the path (relative paths start at the scene file's folder)".into(),
-        })?;
+        let bytes =
+            panofleet_engine::io::read_input(path).map_err(|source| WeightsError::Read {
+                file: path.to_path_buf(),
+                source,
+                fix: "check the path (relative paths start at the scene file's folder)".into(),
+            })?;
         Self::from_bytes(&bytes, fov, path)
     }
 

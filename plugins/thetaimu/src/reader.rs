@@ -78,7 +78,7 @@ pub struct Recording {
 
 /// Reads and parses a recording file.
 pub fn read_recording(path: &Path) -> Result<Recording, ReadError> {
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
+    let bytes = panofleet_engine::io::read_input(path).map_err(|source| ReadError::Io {
         path: path.to_path_buf(),
         source,
     })?;

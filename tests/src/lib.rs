@@ -1,6 +1,8 @@
 //! Shared helpers of the integration tests: where the reference data lives, a scripted
 //! policy that replays recorded actions, and loaders of the golden traces.
 
+pub mod fuzz;
+
 use std::path::PathBuf;
 
 use bevy_ecs::prelude::*;

@@ -8,6 +8,7 @@ mod cli_run;
 mod dcc_parity;
 mod dcc_runtime;
 mod determinism;
+mod fuzz_regressions;
 mod golden_env;
 mod golden_observations;
 mod hostile;

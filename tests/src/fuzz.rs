@@ -1,0 +1,680 @@
+//! A deterministic mutation fuzzer of panofleet's readers, on stable Rust with no extra crate
+//! (cargo-fuzz needs nightly): each [`Target`] feeds bytes to one reader — the scene loader
+//! (and the world it builds), the MovingAI `.map` and `.scen` parsers, the safetensors weights
+//! loader, the Theta-IMU protobuf reader (and `inspect`), the `episodes.jsonl` store (and the
+//! summaries made from it). Inputs are seeds (shipped scenes and test data, files made at
+//! start) mutated by seeded random edits (bit flips, byte and token insertions, deletions,
+//! duplications, splices with another input); an input whose outcome (the error's kind) was
+//! not seen before joins the corpus. A panic is a crash: the input is saved, and
+//! [`replay_regressions`] runs every saved input again as a test (tests/fuzz/regressions/).
+//! `panofleet-fuzz` (tests/src/bin) runs the targets for a time budget; `.ci/run` gives them
+//! about 60 s in all.
+
+use std::collections::HashSet;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use panofleet::engine::rng::{StreamRng, stream};
+use panofleet::prelude::*;
+use rand::RngExt;
+
+/// A reader under test.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Target {
+    /// `Scene::from_ron` + `instance()`, and a few ticks of the world when it is small.
+    Scene,
+    /// `map::parse_map`.
+    MovingAiMap,
+    /// `map::parse_scen`.
+    MovingAiScen,
+    /// `DccWeights::from_bytes` (and the network built from what it accepts).
+    Safetensors,
+    /// `thetaimu::reader::parse_recording` and `panofleet inspect` of the file.
+    ThetaImu,
+    /// `bench::store::read_episodes` and the summaries of what it read.
+    Episodes,
+}
+
+impl Target {
+    /// Every target.
+    pub const ALL: [Target; 6] = [
+        Target::Scene,
+        Target::MovingAiMap,
+        Target::MovingAiScen,
+        Target::Safetensors,
+        Target::ThetaImu,
+        Target::Episodes,
+    ];
+
+    /// The name on the command line and of the regression folder.
+    pub fn name(self) -> &'static str {
+        match self {
+            Target::Scene => "scene",
+            Target::MovingAiMap => "movingai-map",
+            Target::MovingAiScen => "movingai-scen",
+            Target::Safetensors => "safetensors",
+            Target::ThetaImu => "thetaimu",
+            Target::Episodes => "episodes",
+        }
+    }
+
+    /// The target named `name`.
+    pub fn from_name(name: &str) -> Option<Target> {
+        Target::ALL.into_iter().find(|t| t.name() == name)
+    }
+
+    fn text(self) -> bool {
+        !matches!(self, Target::Safetensors | Target::ThetaImu)
+    }
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A scratch folder of this process for files the targets need.
+fn scratch() -> PathBuf {
+    let d = std::env::temp_dir().join(format!("panofleet-fuzz-{}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("temporary folder");
+    d
+}
+
+/// Runs one input; the outcome class (`"ok"` or the kind of error) guides the corpus.
+pub fn run_one(target: Target, bytes: &[u8]) -> String {
+    match target {
+        Target::Scene => scene(bytes),
+        Target::MovingAiMap => {
+            let Ok(text) = std::str::from_utf8(bytes) else {
+                return "utf8".into();
+            };
+            outcome(panofleet::engine::map::parse_map(
+                text,
+                &panofleet::engine::map::Origin::Code,
+            ))
+        }
+        Target::MovingAiScen => {
+            let Ok(text) = std::str::from_utf8(bytes) else {
+                return "utf8".into();
+            };
+            outcome(panofleet::engine::map::parse_scen(
+                text,
+                &panofleet::engine::map::Origin::Code,
+            ))
+        }
+        Target::Safetensors => {
+            let fov = Fov::new(3).expect("fov 3");
+            match panofleet_dcc::DccWeights::from_bytes(bytes, fov, Path::new("fuzz.safetensors")) {
+                Ok(w) => outcome(panofleet_dcc::DccNetwork::new(&w)),
+                Err(e) => class(&e.to_string()),
+            }
+        }
+        Target::ThetaImu => {
+            let path = scratch().join("fuzz.pb3");
+            let parsed = panofleet::thetaimu::reader::parse_recording(bytes, &path);
+            let c = outcome(parsed);
+            if c == "ok" {
+                std::fs::write(&path, bytes).expect("scratch file");
+                for extra in [&[][..], &["--csv", "imu"], &["--csv", "frames"]] {
+                    let mut args = vec!["panofleet", "inspect", path.to_str().expect("utf8")];
+                    args.extend_from_slice(extra);
+                    let _ = panofleet::cli::run_with_args_to(args, &mut std::io::sink());
+                }
+            }
+            c
+        }
+        Target::Episodes => {
+            let path = scratch().join("episodes.jsonl");
+            std::fs::write(&path, bytes).expect("scratch file");
+            match panofleet::bench::store::read_episodes(&path, true) {
+                Ok(loaded) => {
+                    let rows = panofleet::systems::metrics::summarize_groups(&loaded.records);
+                    let _ = panofleet::bench::summary_csv(&rows);
+                    let _ = panofleet::bench::summary_markdown(&rows, "fuzz");
+                    let _ = panofleet::systems::metrics::fov_averages(&rows);
+                    "ok".into()
+                }
+                Err(e) => class(&e.to_string()),
+            }
+        }
+    }
+}
+
+fn scene(bytes: &[u8]) -> String {
+    let Ok(text) = std::str::from_utf8(bytes) else {
+        return "utf8".into();
+    };
+    // Relative paths resolve from scenes/, as the shipped scenes' do.
+    let path = repo().join("scenes/fuzz.ron");
+    let scene = match Scene::from_ron(text, Some(path)) {
+        Ok(s) => s,
+        Err(e) => return class(&e.to_string()),
+    };
+    let instance = match scene.instance() {
+        Ok(i) => i,
+        Err(e) => return class(&e.to_string()),
+    };
+    // Small worlds without cameras are built and run a few ticks.
+    if instance.map.len() > 4096 || instance.agents.starts.len() > 32 || !scene.cameras.is_empty() {
+        return "ok (not built)".into();
+    }
+    let mut sim = match Sim::builder(scene)
+        .add_plugins(panofleet::DefaultPlugins)
+        .build()
+    {
+        Ok(s) => s,
+        Err(e) => return class(&e.to_string()),
+    };
+    for _ in 0..3 {
+        if !sim.tick() {
+            break;
+        }
+    }
+    let _ = panofleet::systems::metrics::summarize(&mut sim);
+    "ok (ran)".into()
+}
+
+fn outcome<T, E: std::fmt::Display>(r: Result<T, E>) -> String {
+    match r {
+        Ok(_) => "ok".into(),
+        Err(e) => class(&e.to_string()),
+    }
+}
+
+/// An error message without its file, numbers, quoted parts and fix: the kind of error.
+fn class(message: &str) -> String {
+    // The file part ends at the first ": " after a path; the fix starts at the first "; ".
+    let body = match message.split_once(": ") {
+        Some((head, rest)) if head.contains('/') || head.contains('.') => rest,
+        _ => message,
+    };
+    let body = body.split("; ").next().unwrap_or(body);
+    let mut out = String::new();
+    let mut quoted = false;
+    for c in body.chars() {
+        match c {
+            '`' | '"' | '\'' => quoted = !quoted,
+            _ if quoted => {}
+            c if c.is_ascii_digit() => {
+                if !out.ends_with('#') {
+                    out.push('#');
+                }
+            }
+            c => out.push(c),
+        }
+        if out.len() >= 48 {
+            break;
+        }
+    }
+    out
+}
+
+/// The seed inputs of a target: shipped files and inputs made here.
+pub fn seeds(target: Target) -> Vec<Vec<u8>> {
+    let read_all = |dir: &str, ext: &str, max: usize| -> Vec<Vec<u8>> {
+        let dir = repo().join(dir);
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .map(|d| d.flatten().map(|e| e.path()).collect())
+            .unwrap_or_default();
+        files.retain(|p| p.extension().is_some_and(|x| x == ext));
+        files.sort();
+        files.truncate(max);
+        files.iter().filter_map(|p| std::fs::read(p).ok()).collect()
+    };
+    match target {
+        Target::Scene => {
+            let mut v = read_all("scenes", "ron", 64);
+            v.extend(SCENE_SEEDS.iter().map(|s| s.as_bytes().to_vec()));
+            v
+        }
+        Target::MovingAiMap => {
+            let mut v = read_all("tests/data/movingai", "map", 8);
+            v.extend(read_all("tests/data/dcc-testset/40x40-4a", "map", 2));
+            v.push(b"type octile\nheight 2\nwidth 3\nmap\n.@.\n...\n".to_vec());
+            v
+        }
+        Target::MovingAiScen => {
+            let mut v = read_all("tests/data/movingai", "scen", 8);
+            v.extend(read_all("tests/data/dcc-testset/40x40-4a", "scen", 2));
+            v
+        }
+        Target::Safetensors => {
+            let fov = Fov::new(3).expect("fov 3");
+            let full = panofleet_dcc::DccWeights::random(fov, 0)
+                .to_bytes()
+                .expect("weights serialise");
+            vec![tiny_safetensors(), full]
+        }
+        Target::ThetaImu => vec![recording()],
+        Target::Episodes => vec![episodes()],
+    }
+}
+
+/// A safetensors file with one small tensor (the loader reads its header, then misses the
+/// rest): quick to mutate.
+fn tiny_safetensors() -> Vec<u8> {
+    let header = br#"{"adv.bias":{"dtype":"F32","shape":[5],"data_offsets":[0,20]},"__metadata__":{"fov":"3"}}"#;
+    let mut v = (header.len() as u64).to_le_bytes().to_vec();
+    v.extend_from_slice(header);
+    v.extend((0..5).flat_map(|i| (i as f32 * 0.5).to_le_bytes()));
+    v
+}
+
+const SCENE_SEEDS: [&str; 3] = [
+    r#"Scene(
+    seed: 3,
+    map: Ascii(["....@...", "........", "..@@....", "........"]),
+    agents: Explicit([(start: (0, 0), goal: (3, 7)), (start: (3, 0), goal: (0, 7))]),
+    fov: 3,
+    policy: Pibt(),
+    max_steps: 20,
+    robot: (radius: 0.3, height: 0.5, model: DifferentialDrive, max_speed: 1.0),
+    obstacles: [Box(min: (5.1, 0.1), max: (5.9, 0.9), height: 1.0, material: Wood),
+                Circle(center: (1.5, 2.5), radius: 0.3, height: 0.8)],
+    imus: [(agents: Agents([0]), preset: PhoneGrade, gyro: (rate: 200))],
+)"#,
+    r#"Scene(
+    map: Random(height: 10, width: 12, density: 0.2),
+    agents: Random(6),
+    fov: 5,
+    observation_boundary: Free,
+    policy: Dcc(),
+    rewards: (move: -0.075, finish: 3),
+    physics: (enabled: true, substeps: 4),
+)"#,
+    r#"Scene(
+    map: File("../tests/data/movingai/warehouse-10-20-10-2-1.map"),
+    agents: Scen(file: "../tests/data/movingai/warehouse-10-20-10-2-1-random-1.scen", count: 4),
+    policy: Lacam(),
+    max_steps: 10,
+)"#,
+];
+
+/// A small Theta-IMU recording, made with `panofleet thetaimu`.
+fn recording() -> Vec<u8> {
+    let dir = scratch().join("seed-recording");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch");
+    let scene = dir.join("scene.ron");
+    std::fs::write(
+        &scene,
+        r#"Scene(
+    map: Ascii(["......", "......", "......", "......"]),
+    agents: Explicit([(start: (0, 0), goal: (3, 5))]),
+    fov: 3,
+    policy: Greedy(),
+    max_steps: 4,
+    imus: [(preset: PhoneGrade)],
+    cameras: [(mount: Agent(0), every: Hz(2), kind: Erp(width: 32, height: 16, views: None))],
+)"#,
+    )
+    .expect("scratch");
+    let out = dir.join("rec");
+    panofleet::cli::run_with_args_to(
+        [
+            "panofleet",
+            "thetaimu",
+            scene.to_str().expect("utf8"),
+            "--video-start",
+            "0",
+            "--out",
+            out.to_str().expect("utf8"),
+        ],
+        &mut std::io::sink(),
+    )
+    .expect("the seed recording is made");
+    std::fs::read(out.join("agent_000/video_meta.pb3")).expect("the seed recording")
+}
+
+/// A small `episodes.jsonl`, made with `panofleet bench`.
+fn episodes() -> Vec<u8> {
+    let out = scratch().join("seed-bench");
+    let _ = std::fs::remove_dir_all(&out);
+    panofleet::cli::run_with_args_to(
+        [
+            "panofleet",
+            "bench",
+            "--suite",
+            "random",
+            "--size",
+            "8",
+            "--agents",
+            "2,3",
+            "--instances",
+            "2",
+            "--policy",
+            "greedy,pibt",
+            "--fov",
+            "3,5",
+            "--no-plots",
+            "--quiet",
+            "--jobs",
+            "1",
+            "--out",
+            out.to_str().expect("utf8"),
+        ],
+        &mut std::io::sink(),
+    )
+    .expect("the seed sweep runs");
+    std::fs::read(out.join("episodes.jsonl")).expect("the seed records")
+}
+
+const TEXT_TOKENS: &[&str] = &[
+    "0",
+    "-1",
+    "1",
+    "2",
+    "65536",
+    "4294967295",
+    "4294967296",
+    "18446744073709551615",
+    "-0.0",
+    "1e308",
+    "1e-320",
+    "inf",
+    "-inf",
+    "NaN",
+    "\"\"",
+    "(",
+    ")",
+    "[",
+    "]",
+    "{",
+    "}",
+    ",",
+    ":",
+    "\n",
+    "\t",
+    "@",
+    ".",
+    "T",
+    "Some(",
+    "None",
+    "true",
+    "false",
+    "${X}",
+    "../",
+    "\u{ff}",
+    "Random(",
+    "Box(min: (0.0, 0.0), max: (1e9, 1e9), height: 1.0)",
+    "version 1\n",
+];
+
+const BYTE_TOKENS: &[&[u8]] = &[
+    &[0],
+    &[0xff],
+    &[0xff; 8],
+    &[0x7f, 0xff, 0xff, 0xff],
+    &[0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x01],
+    &[0, 0, 0xc0, 0x7f],
+    &[0, 0, 0x80, 0x7f],
+    b"\"shape\":[4294967295,4294967295]",
+    b"\"data_offsets\":[0,18446744073709551615]",
+    b"\"dtype\":\"F16\"",
+];
+
+/// One mutation of `input` (`other` is another corpus entry, for splices).
+pub fn mutate(input: &[u8], other: &[u8], text: bool, rng: &mut StreamRng) -> Vec<u8> {
+    let mut v = input.to_vec();
+    let edits = 1 + rng.random_range(0..4u32);
+    for _ in 0..edits {
+        // Binary inputs are mostly header: bias positions to the first 4 KiB.
+        let pos = |rng: &mut StreamRng, len: usize| -> usize {
+            if len == 0 {
+                0
+            } else if !text && rng.random_range(0..2u32) == 0 {
+                rng.random_range(0..len.min(4096) as u64) as usize
+            } else {
+                rng.random_range(0..len as u64) as usize
+            }
+        };
+        match rng.random_range(0..8u32) {
+            0 if !v.is_empty() => {
+                let i = pos(rng, v.len());
+                v[i] ^= 1 << rng.random_range(0..8u32);
+            }
+            1 if !v.is_empty() => {
+                let i = pos(rng, v.len());
+                v[i] = rng.random_range(0..256u32) as u8;
+            }
+            2 => {
+                let i = pos(rng, v.len() + 1).min(v.len());
+                let token: Vec<u8> = if text {
+                    TEXT_TOKENS[rng.random_range(0..TEXT_TOKENS.len() as u64) as usize]
+                        .as_bytes()
+                        .to_vec()
+                } else {
+                    BYTE_TOKENS[rng.random_range(0..BYTE_TOKENS.len() as u64) as usize].to_vec()
+                };
+                v.splice(i..i, token);
+            }
+            3 if !v.is_empty() => {
+                let i = pos(rng, v.len());
+                let n = (1 + rng.random_range(0..16u64) as usize).min(v.len() - i);
+                v.drain(i..i + n);
+            }
+            4 if !v.is_empty() => {
+                let i = pos(rng, v.len());
+                let n = (1 + rng.random_range(0..64u64) as usize).min(v.len() - i);
+                let copy: Vec<u8> = v[i..i + n].to_vec();
+                let j = pos(rng, v.len() + 1).min(v.len());
+                v.splice(j..j, copy);
+            }
+            5 if !other.is_empty() => {
+                let i = pos(rng, v.len() + 1).min(v.len());
+                let j = rng.random_range(0..other.len() as u64) as usize;
+                let n = (1 + rng.random_range(0..256u64) as usize).min(other.len() - j);
+                v.splice(i..i, other[j..j + n].iter().copied());
+            }
+            6 if !v.is_empty() => {
+                // Replace a run of digits by another number (sizes, counts, offsets).
+                let i = pos(rng, v.len());
+                let end = (i..v.len())
+                    .find(|&k| !v[k].is_ascii_digit())
+                    .unwrap_or(v.len());
+                let n = [
+                    0u64,
+                    1,
+                    2,
+                    7,
+                    255,
+                    65535,
+                    65536,
+                    1 << 31,
+                    u32::MAX as u64,
+                    u64::MAX,
+                ][rng.random_range(0..10u64) as usize];
+                v.splice(i..end, n.to_string().into_bytes());
+            }
+            _ if !v.is_empty() => {
+                let i = pos(rng, v.len());
+                v.truncate(i);
+            }
+            _ => v.push(rng.random_range(0..256u32) as u8),
+        }
+    }
+    v
+}
+
+/// A crash: the target panicked on `input`.
+#[derive(Clone, Debug)]
+pub struct Crash {
+    /// The target.
+    pub target: Target,
+    /// The panic message and where.
+    pub message: String,
+    /// The input.
+    pub input: Vec<u8>,
+}
+
+/// What a fuzzing run did.
+#[derive(Clone, Debug, Default)]
+pub struct Report {
+    /// Inputs run.
+    pub executions: u64,
+    /// Distinct outcome classes seen.
+    pub classes: usize,
+    /// Corpus entries at the end.
+    pub corpus: usize,
+    /// Distinct crashes (by message).
+    pub crashes: Vec<Crash>,
+    /// The slowest input, seconds.
+    pub slowest_s: f64,
+}
+
+thread_local! {
+    static FUZZING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    static LAST_PANIC: std::cell::RefCell<Option<String>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Installs (once) a panic hook that records the panics of fuzzed inputs quietly and hands
+/// every other panic to the hook that was there before.
+fn install_hook() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !FUZZING.with(|f| f.get()) {
+                return previous(info);
+            }
+            let at = info
+                .location()
+                .map_or(String::new(), |l| format!(" at {}:{}", l.file(), l.line()));
+            let msg = info
+                .payload()
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| info.payload().downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            LAST_PANIC.with(|p| *p.borrow_mut() = Some(format!("{msg}{at}")));
+        }));
+    });
+}
+
+/// Runs `input` catching a panic: `Err(message)` when it panicked.
+pub fn run_caught(target: Target, input: &[u8]) -> Result<String, String> {
+    install_hook();
+    FUZZING.with(|f| f.set(true));
+    let result = catch_unwind(AssertUnwindSafe(|| run_one(target, input)));
+    FUZZING.with(|f| f.set(false));
+    result.map_err(|_| {
+        LAST_PANIC
+            .with(|p| p.borrow_mut().take())
+            .unwrap_or_else(|| "panic".into())
+    })
+}
+
+/// The input being run and since when, for [`watch_for_hangs`].
+static CURRENT: std::sync::Mutex<Option<(Target, Instant, Vec<u8>)>> = std::sync::Mutex::new(None);
+
+/// Starts a thread that ends the process (exit code 3) when one input runs longer than
+/// `limit`, after saving it under `crashes` as `<target>-hang-<hash>`: a hang is a bug too.
+pub fn watch_for_hangs(limit: Duration, crashes: PathBuf) {
+    std::thread::spawn(move || {
+        loop {
+            std::thread::sleep(Duration::from_millis(200));
+            let guard = CURRENT.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some((target, since, input)) = guard.as_ref()
+                && since.elapsed() > limit
+            {
+                let _ = std::fs::create_dir_all(&crashes);
+                let file = crashes.join(format!(
+                    "{}-hang-{:016x}",
+                    target.name(),
+                    panofleet::engine::io::fingerprint(&[input])
+                ));
+                let _ = std::fs::write(&file, input);
+                eprintln!(
+                    "hang: one {} input ran for more than {:.0} s; saved as {}",
+                    target.name(),
+                    limit.as_secs_f64(),
+                    file.display()
+                );
+                std::process::exit(3);
+            }
+        }
+    });
+}
+
+/// Fuzzes `target` from its seeds, for `budget` of wall time or `max_runs` inputs, whichever
+/// ends first, with the random streams of `seed`.
+pub fn fuzz(target: Target, seed: u64, budget: Duration, max_runs: u64) -> Report {
+    let started = Instant::now();
+    let mut corpus = seeds(target);
+    let mut report = Report::default();
+    let mut classes: HashSet<String> = HashSet::new();
+    let mut crash_messages: HashSet<String> = HashSet::new();
+    let mut check = |input: Vec<u8>, corpus: &mut Vec<Vec<u8>>, report: &mut Report| {
+        let t0 = Instant::now();
+        *CURRENT.lock().unwrap_or_else(|e| e.into_inner()) = Some((target, t0, input.clone()));
+        let result = run_caught(target, &input);
+        *CURRENT.lock().unwrap_or_else(|e| e.into_inner()) = None;
+        report.executions += 1;
+        let took = t0.elapsed().as_secs_f64();
+        report.slowest_s = report.slowest_s.max(took);
+        if took > 2.0 && std::env::var_os("PANOFLEET_FUZZ_SLOW").is_some() {
+            eprintln!(
+                "slow input ({took:.1} s): {:?}",
+                String::from_utf8_lossy(&input[..input.len().min(600)])
+            );
+        }
+        match result {
+            Ok(class) => {
+                if classes.insert(class) && corpus.len() < 512 && input.len() < (16 << 20) {
+                    corpus.push(input);
+                }
+            }
+            Err(message) => {
+                if crash_messages.insert(message.clone()) {
+                    report.crashes.push(Crash {
+                        target,
+                        message,
+                        input,
+                    });
+                }
+            }
+        }
+    };
+    for s in corpus.clone() {
+        check(s, &mut corpus, &mut report);
+    }
+    let mut k = 0u64;
+    while started.elapsed() < budget && report.executions < max_runs {
+        let mut rng = stream(seed, &format!("fuzz.{}", target.name()), k);
+        k += 1;
+        let a = rng.random_range(0..corpus.len() as u64) as usize;
+        let b = rng.random_range(0..corpus.len() as u64) as usize;
+        let input = mutate(&corpus[a], &corpus[b], target.text(), &mut rng);
+        check(input, &mut corpus, &mut report);
+    }
+    report.classes = classes.len();
+    report.corpus = corpus.len();
+    report
+}
+
+/// The folder of saved crash inputs that the tests replay: `tests/fuzz/regressions/<target>/`.
+pub fn regressions_dir(target: Target) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("fuzz/regressions")
+        .join(target.name())
+}
+
+/// Runs every saved crash input of every target again; returns the ones that still panic
+/// (file, message).
+pub fn replay_regressions() -> Vec<(PathBuf, String)> {
+    let mut failures = Vec::new();
+    for target in Target::ALL {
+        let Ok(dir) = std::fs::read_dir(regressions_dir(target)) else {
+            continue;
+        };
+        let mut files: Vec<PathBuf> = dir.flatten().map(|e| e.path()).collect();
+        files.sort();
+        for f in files {
+            let bytes = std::fs::read(&f).expect("regression input");
+            if let Err(m) = run_caught(target, &bytes) {
+                failures.push((f, m));
+            }
+        }
+    }
+    failures
+}

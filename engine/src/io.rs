@@ -460,7 +460,8 @@ pub enum LockError {
 }
 
 /// A folder's advisory lock ([`LOCK_FILE`], naming its holder), held until dropped. Taking it
-/// also removes the temporary files (`.NAME.PID.tmp`) that killed runs left in the folder.
+/// also removes the temporary files (`.NAME.PID.tmp`) that killed runs left in the folder
+/// ([`remove_stale_temporaries`]).
 /// Runs that honour it (every panofleet command that writes a run folder) never write one
 /// folder at once; a lock whose process has ended on this host is taken over.
 #[derive(Debug)]
@@ -598,14 +599,23 @@ pub fn temporary_owner(name: &str) -> Option<u32> {
     pid.parse().ok()
 }
 
-/// Removes, under `dir` (recursively, not following links), the temporary files of atomic
-/// writes that other processes left behind — a killed run's `.NAME.PID.tmp`. Called with the
-/// folder's lock held, so no other run is writing them; returns how many were removed.
+/// Removes, under `dir` (recursively, not following links, nor into a subfolder whose lock a
+/// live run holds), the temporary files of atomic writes whose process has ended — a killed run's
+/// `.NAME.PID.tmp`. Called with the folder's lock held; a temporary file of a process that
+/// is still running (or on a system where that cannot be seen, any) is left alone. Returns
+/// how many were removed.
 pub fn remove_stale_temporaries(dir: &Path) -> usize {
+    // Run folders are shallow (a capture's deepest files are `cam/color/NAME`); a deeper
+    // tree is someone else's data, not searched.
+    const MAX_TEMPORARY_DEPTH: usize = 8;
+    if !Path::new("/proc/self").exists() {
+        return 0;
+    }
     let own = std::process::id();
+    let ended = |pid: u32| pid != own && !Path::new(&format!("/proc/{pid}")).exists();
     let mut removed = 0;
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
+    let mut stack = vec![(dir.to_path_buf(), 0usize)];
+    while let Some((d, depth)) = stack.pop() {
         let Ok(entries) = std::fs::read_dir(&d) else {
             continue;
         };
@@ -614,9 +624,11 @@ pub fn remove_stale_temporaries(dir: &Path) -> usize {
             let name = e.file_name();
             let name = name.to_string_lossy();
             if t.is_dir() {
-                stack.push(e.path());
+                if depth < MAX_TEMPORARY_DEPTH && live_holder(&e.path()).is_none() {
+                    stack.push((e.path(), depth + 1));
+                }
             } else if t.is_file()
-                && temporary_owner(&name).is_some_and(|pid| pid != own)
+                && temporary_owner(&name).is_some_and(ended)
                 && std::fs::remove_file(e.path()).is_ok()
             {
                 removed += 1;
@@ -789,24 +801,36 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    #[cfg(target_os = "linux")]
     #[test]
     fn taking_the_lock_removes_a_killed_runs_temporary_files() {
         let dir = scratch("leftovers");
         std::fs::create_dir_all(dir.join("cam/color")).unwrap();
         let leftovers = [
             dir.join(".episodes.jsonl.999999999.tmp"),
-            dir.join("cam/color/.000001.jpg.4242.tmp"),
+            dir.join("cam/color/.000001.jpg.999999998.tmp"),
         ];
         for l in &leftovers {
             std::fs::write(l, "half").unwrap();
         }
         let ours = temporary_path(&dir.join("inflight.json"));
         std::fs::write(&ours, "mine").unwrap();
+        // A live process's file (pid 1 runs for as long as the system does) is kept, and so
+        // is anything in a folder another run holds.
+        let live = dir.join(".other.json.1.tmp");
+        std::fs::write(&live, "in flight").unwrap();
+        let held_lock = FolderLock::acquire(&dir.join("held")).unwrap();
+        let held = dir.join("held/.x.999999999.tmp");
+        std::fs::write(&held, "theirs").unwrap();
         let kept = dir.join("cam/color/000001.jpg");
         std::fs::write(&kept, "frame").unwrap();
         let _lock = FolderLock::acquire(&dir).unwrap();
         assert!(leftovers.iter().all(|l| !l.exists()));
-        assert!(ours.exists() && kept.exists());
+        assert!(ours.exists() && kept.exists() && live.exists() && held.exists());
+        // Once that run has ended (its lock released), its leftovers go too.
+        drop(held_lock);
+        assert_eq!(remove_stale_temporaries(&dir), 1);
+        assert!(!held.exists());
         assert_eq!(temporary_owner(".a.b.17.tmp"), Some(17));
         assert_eq!(temporary_owner("a.17.tmp"), None);
         assert_eq!(temporary_owner("..17.tmp"), None);

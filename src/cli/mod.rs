@@ -20,8 +20,12 @@ macro_rules! outln {
 
 mod bench;
 mod capture;
+mod eval;
+mod fuse;
 mod inspect;
 mod merge;
+mod recon_study;
+mod reconstruct;
 mod run;
 mod thetaimu;
 mod train;
@@ -61,6 +65,17 @@ enum Command {
     /// Train the DCC policy from a config (LaCAM imitation, then DQN); resumes from the run
     /// folder's checkpoint. Needs a build with `--features train`.
     Train(train::TrainArgs),
+    /// Run a scene with mapping and write each map's mesh, the ground truth, the metrics
+    /// (F-score against the culled ground truth) and a top-down picture.
+    Reconstruct(reconstruct::ReconstructArgs),
+    /// Fuse a capture / ScanNet / Atlas folder into a TSDF volume and write its mesh (PLY).
+    Fuse(fuse::FuseArgs),
+    /// Compare a predicted mesh with a ground-truth mesh: accuracy, completeness, precision,
+    /// recall, F-score, Chamfer distance.
+    Eval(eval::EvalArgs),
+    /// Run (or resume) the thesis's reconstruction study (§3.4: 360° vs perspective, frames
+    /// needed, operator removal, ERP vs views vs faces) and write its document with plots.
+    ReconStudy(recon_study::ReconStudyArgs),
 }
 
 /// A failure of a subcommand, printed as one message.
@@ -176,5 +191,9 @@ fn dispatch(cli: Cli, out: &mut dyn Write) -> Result<(), CliError> {
         Command::Inspect(args) => inspect::run(args, out),
         Command::Thetaimu(args) => thetaimu::run(args, out),
         Command::Train(args) => train::run(args, out),
+        Command::Reconstruct(args) => reconstruct::run(args, out),
+        Command::Fuse(args) => fuse::run(args, out),
+        Command::Eval(args) => eval::run(args, out),
+        Command::ReconStudy(args) => recon_study::run(args, out),
     }
 }

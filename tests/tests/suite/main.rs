@@ -13,6 +13,8 @@ mod golden_env;
 mod golden_observations;
 mod hostile;
 mod imu_simulation;
+mod mapping_cli;
+mod mapping_stage;
 mod planners;
 mod readme_example;
 mod render_backprojection;

@@ -23,7 +23,7 @@ use std::time::Instant;
 use panofleet_capture::CaptureRig;
 use panofleet_capture::export::WriteOptions;
 use panofleet_capture::session::{CaptureError, CaptureOptions, run_capture};
-use panofleet_engine::io::{fingerprint, write_atomic};
+use panofleet_engine::io::{FolderLock, LockError, fingerprint, write_atomic};
 use panofleet_engine::prelude::*;
 use panofleet_engine::rng::stream;
 use panofleet_engine::scene::{CameraKindSpec, OperatorSpec, ViewsSpec};
@@ -76,6 +76,9 @@ pub enum StudyError {
         /// How to fix it.
         fix: String,
     },
+    /// Another run holds the study folder, or it cannot be locked.
+    #[error(transparent)]
+    Lock(#[from] LockError),
     /// A file could not be read or written.
     #[error("{}: {message}", path.display())]
     File {
@@ -482,6 +485,8 @@ pub fn run_study(options: &StudyOptions, progress: &mut dyn FnMut(&str)) -> Resu
     check_scene(&scene, &options.scene)?;
     scene.mapping = None;
     std::fs::create_dir_all(&options.out).map_err(|e| file_error(&options.out)(e.to_string()))?;
+    // Held for the whole study: a second study into the folder would lose results.
+    let _lock = FolderLock::acquire(&options.out)?;
     progress("capturing the loop (360° camera and phone)");
     capture_into(&scene, &options.out.join("capture"), options.threads)?;
     progress("capturing the loop with the camera operator in the picture");

@@ -162,7 +162,8 @@ pub fn reconstruct(
         return Err(ReconstructError::NoMapping { scene: scene_name });
     }
     let folder = RunFolder::new(&options.out, MANIFEST, FORMAT);
-    folder.open(false, "reconstruction", |_| Ok(()))?;
+    // Held until the reconstruction is written: a second run into the folder is refused.
+    let (_, _lock) = folder.open_locked(false, "reconstruction", |_| Ok(()))?;
     let ground_truth = ground_truth_mesh(sim.resource::<CaptureRig>());
     let mut culler = VisibilityCuller::for_mesh(&ground_truth, &options.eval);
     let parallelism = sim.resource::<Parallelism>().clone();

@@ -294,6 +294,47 @@ fn case03_output_errors_are_values_and_only_a_closed_pipe_is_quiet() {
     assert!(text.contains("cannot write to standard output"), "{text}");
 }
 
+/// A triangle as an ASCII PLY mesh, moved by `dx` metres.
+fn triangle_ply(path: &Path, dx: f32) {
+    let text = format!(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n{dx} 0 0\n{} 0 0\n{dx} 1 0\n3 0 1 2\n",
+        dx + 1.0
+    );
+    std::fs::write(path, text).unwrap();
+}
+
+/// A mapping scene small enough for a test: [`capture_scene`] with a `mapping` entry.
+fn mapping_scene(dir: &Path) -> PathBuf {
+    let p = capture_scene(dir);
+    let text = std::fs::read_to_string(&p).unwrap().replace(
+        "    max_steps: 5,",
+        "    max_steps: 3,\n    mapping: (voxel: 0.1),",
+    );
+    let p = dir.join("mapping.ron");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn case03_the_mapping_commands_end_quietly_on_a_closed_pipe_too() {
+    let dir = out_dir("mapping-pipes");
+    let (a, b) = (dir.join("a.ply"), dir.join("b.ply"));
+    triangle_ply(&a, 0.0);
+    triangle_ply(&b, 0.01);
+    check_pipe_and_full("eval", |_| vec!["eval".into(), s(&a), s(&b)]);
+    let scene = mapping_scene(&dir);
+    check_pipe_and_full("reconstruct", |tag| {
+        vec![
+            "reconstruct".into(),
+            s(&scene),
+            "--quiet".into(),
+            "--out".into(),
+            s(&dir.join(format!("recon-{tag}"))),
+        ]
+    });
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 // 4. Two runs into one folder (also engine/src/io.rs `a_second_lock_is_refused_and_names_the_holder`,
 //    `a_dead_holders_lock_is_taken_over`; plugins/dcc-train
 //    `a_second_training_into_one_folder_is_refused_while_the_first_runs`).
@@ -342,7 +383,7 @@ fn case04_two_shards_benched_into_one_folder_at_once_lose_no_record() {
 }
 
 #[test]
-fn case04_bench_capture_and_thetaimu_refuse_a_folder_another_run_holds() {
+fn case04_bench_capture_thetaimu_merge_and_reconstruct_refuse_a_folder_another_run_holds() {
     let dir = out_dir("held");
     let held = dir.join("held");
     let lock = panofleet::engine::io::FolderLock::acquire(&held).unwrap();
@@ -386,6 +427,18 @@ fn case04_bench_capture_and_thetaimu_refuse_a_folder_another_run_holds() {
         "--out",
         &s(&held),
         &s(&dir),
+    ])
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("in use by another run"), "{e}");
+    let scene = mapping_scene(&dir);
+    let e = run_with_args([
+        "panofleet",
+        "reconstruct",
+        &s(&scene),
+        "--quiet",
+        "--out",
+        &s(&held),
     ])
     .unwrap_err()
     .to_string();

@@ -5,7 +5,8 @@
 //! against values that are typos or that no run could finish.
 
 /// Cells of one map (height × width): 2^24 = 16,777,216 (4096 × 4096). A map's derived
-/// indexes take about 20 bytes a cell.
+/// indexes and an agent's distance table take about 100 bytes a cell (a 12.8M-cell random
+/// map with six agents: 1.1 GB; about 150 with physics).
 pub const MAP_CELLS: u64 = 1 << 24;
 /// Environment variable that raises [`MAP_CELLS`].
 pub const MAP_CELLS_VAR: &str = "PANOFLEET_MAX_MAP_CELLS";
@@ -68,7 +69,7 @@ pub fn check_map_size(height: u32, width: u32) -> Result<(), (String, String)> {
         return Err((
             format!("a {height}x{width} map has {cells} cells, more than the limit of {limit}"),
             format!(
-                "use a smaller map; on a machine with the memory (about 20 bytes a cell), raise the limit with {MAP_CELLS_VAR}={cells}"
+                "use a smaller map; on a machine with the memory (about 100 bytes a cell, 150 with physics), raise the limit with {MAP_CELLS_VAR}={cells}"
             ),
         ));
     }

@@ -140,6 +140,10 @@ pub fn run_one(target: Target, bytes: &[u8]) -> String {
     }
 }
 
+/// Cells of the largest random map the scene target draws (a 1024 × 1024 map: well under a
+/// second).
+const FUZZ_MAP_CELLS: u64 = 1 << 20;
+
 fn scene(bytes: &[u8]) -> String {
     let Ok(text) = std::str::from_utf8(bytes) else {
         return "utf8".into();
@@ -150,6 +154,15 @@ fn scene(bytes: &[u8]) -> String {
         Ok(s) => s,
         Err(e) => return class(&e.to_string()),
     };
+    // A random map within the limit but large (up to 16M cells) is legal and takes seconds to
+    // draw (12.8M cells: ~15 s, 1 GB), which the hang watchdog would report: such maps are
+    // not drawn. Maps over the limit still are, to check that they are refused before that.
+    if let panofleet::engine::scene::MapSpec::Random { height, width, .. } = &scene.map {
+        let cells = *height as u64 * *width as u64;
+        if cells > FUZZ_MAP_CELLS && cells <= panofleet::engine::limits::map_cells() {
+            return "ok (large random map, not drawn)".into();
+        }
+    }
     let instance = match scene.instance() {
         Ok(i) => i,
         Err(e) => return class(&e.to_string()),

@@ -3,6 +3,7 @@
 //! `--doc` the study's document with plots (docs/fleet-study.md); `--render run.gif` draws
 //! a single run top-down.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args;
@@ -65,17 +66,12 @@ fn planner(name: &str) -> Result<ExplorePlanner, CliError> {
 }
 
 /// Runs `panofleet explore`.
-pub fn run(args: ExploreArgs) -> Result<(), CliError> {
+pub fn run(args: ExploreArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    panofleet_engine::limits::check_threads("--threads", args.threads).map_err(CliError::Usage)?;
     if args.robots.is_empty() || args.robots.iter().any(|&n| n == 0 || n > MAX_ROBOTS) {
         return Err(CliError::Usage(format!(
             "--robots {:?}: give fleet sizes from 1 to {MAX_ROBOTS}, e.g. --robots 1,2,4,8,16",
             args.robots
-        )));
-    }
-    if args.threads == 0 || args.threads > 1024 {
-        return Err(CliError::Usage(format!(
-            "--threads {}: use 1 to 1024",
-            args.threads
         )));
     }
     if args.max_steps == Some(0) {
@@ -124,12 +120,14 @@ pub fn run(args: ExploreArgs) -> Result<(), CliError> {
     })
     .map_err(|e| CliError::Usage(e.to_string()))?;
     if !quiet {
-        println!(
+        outln!(
+            out,
             "| planner | policy | robots | ticks | coverage | 95% at | F@5cm | metres | collisions |"
         );
-        println!("|---|---|---|---|---|---|---|---|---|");
+        outln!(out, "|---|---|---|---|---|---|---|---|---|");
         for r in &runs {
-            println!(
+            outln!(
+                out,
                 "| {} | `{}` | {} | {} | {:.1}% | {} | {:.3} | {:.0} | {} |",
                 r.planner,
                 r.policy,

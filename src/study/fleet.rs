@@ -488,6 +488,7 @@ pub fn run_study(
     // may grow between invocations.
     let fp = fingerprint(&[&text, &base.max_steps.to_le_bytes()]);
     let folder = RunFolder::new(&options.out, MANIFEST, FORMAT);
+    let _lock = folder.lock()?;
     folder.open(true, "fleet study", same_fingerprint(fp))?;
     folder.write(json!({
         "scene": options.scene.display().to_string(),

@@ -3,6 +3,7 @@
 //! NeuralRecon evaluate (points sampled on both, down-sampled, nearest neighbours both ways);
 //! prints a table and writes JSON on request.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args;
@@ -31,7 +32,8 @@ pub struct EvalArgs {
 }
 
 /// Runs `panofleet eval`.
-pub fn run(args: EvalArgs) -> Result<(), CliError> {
+pub fn run(args: EvalArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    panofleet_engine::limits::check_threads("--threads", args.threads).map_err(CliError::Usage)?;
     let read = |p: &PathBuf| ColouredMesh::read_ply(p).map_err(|e| CliError::Usage(e.to_string()));
     let predicted = read(&args.predicted)?;
     let ground_truth = read(&args.ground_truth)?;
@@ -47,7 +49,7 @@ pub fn run(args: EvalArgs) -> Result<(), CliError> {
         &Parallelism::with_threads(args.threads),
     )
     .map_err(|e| CliError::Usage(e.to_string()))?;
-    print!("{}", report.to_markdown());
+    write!(out, "{}", report.to_markdown()).map_err(CliError::Output)?;
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&report).expect("reports serialise");
         write_atomic(path, |w| w.write_all(format!("{text}\n").as_bytes())).map_err(|source| {

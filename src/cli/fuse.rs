@@ -2,6 +2,7 @@
 //! writes (one sequence, or a capture root with several; ScanNet / Atlas folders from other
 //! tools too) into one TSDF volume and writes its mesh, with a progress bar.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args;
@@ -57,7 +58,8 @@ pub struct FuseArgs {
 }
 
 /// Runs `panofleet fuse`.
-pub fn run(args: FuseArgs) -> Result<(), CliError> {
+pub fn run(args: FuseArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    panofleet_engine::limits::check_threads("--threads", args.threads).map_err(CliError::Usage)?;
     if args.stride == 0 {
         return Err(CliError::Usage("--stride must be at least 1".into()));
     }
@@ -120,11 +122,15 @@ pub fn run(args: FuseArgs) -> Result<(), CliError> {
     mesh.write_ply(&args.out)
         .map_err(|e| CliError::Usage(e.to_string()))?;
     let memory = volume.memory();
-    println!(
+    outln!(
+        out,
         "fused      {} frames ({:.1} s reading, {:.1} s integrating)",
-        report.frames, report.read_seconds, report.integrate_seconds
+        report.frames,
+        report.read_seconds,
+        report.integrate_seconds
     );
-    println!(
+    outln!(
+        out,
         "map        {} blocks, {:.1} MB, {:.2} m² of surface{}",
         memory.blocks,
         memory.megabytes(),
@@ -133,7 +139,8 @@ pub fn run(args: FuseArgs) -> Result<(), CliError> {
             .bytes_per_square_metre(mesh.area())
             .map_or(String::new(), |b| format!(" ({:.0} bytes per m²)", b))
     );
-    println!(
+    outln!(
+        out,
         "mesh       {} ({} triangles)",
         args.out.display(),
         mesh.len()

@@ -1,6 +1,7 @@
 //! `panofleet recon-study <scene.ron>`: runs (or resumes) the reconstruction study of the
 //! thesis's §3.4 and writes its document with plots (docs/reconstruction-study.md).
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args;
@@ -48,7 +49,8 @@ pub struct ReconStudyArgs {
 }
 
 /// Runs `panofleet recon-study`.
-pub fn run(args: ReconStudyArgs) -> Result<(), CliError> {
+pub fn run(args: ReconStudyArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    panofleet_engine::limits::check_threads("--threads", args.threads).map_err(CliError::Usage)?;
     if args.draws == 0 || args.draws > 100 {
         return Err(CliError::Usage(format!(
             "--draws {}: use 1 to 100",
@@ -80,7 +82,7 @@ pub fn run(args: ReconStudyArgs) -> Result<(), CliError> {
     })
     .map_err(|e| CliError::Usage(e.to_string()))?;
     if !quiet {
-        println!("wrote {}", args.doc.display());
+        outln!(out, "wrote {}", args.doc.display());
     }
     Ok(())
 }

@@ -3,6 +3,7 @@
 //! truth, the metrics against the culled ground truth (eval.json, eval.md) and a top-down
 //! picture; see docs/mapping.md.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
@@ -68,10 +69,11 @@ pub struct ReconstructArgs {
 }
 
 /// Runs `panofleet reconstruct`.
-pub fn run(args: ReconstructArgs) -> Result<(), CliError> {
-    if args.max_steps == Some(0) {
-        return Err(CliError::Usage("--max-steps must be at least 1".into()));
+pub fn run(args: ReconstructArgs, out: &mut dyn Write) -> Result<(), CliError> {
+    if let Some(m) = args.max_steps {
+        super::check_max_steps(m)?;
     }
+    panofleet_engine::limits::check_threads("--threads", args.threads).map_err(CliError::Usage)?;
     if !(args.threshold > 0.0 && args.threshold.is_finite()) {
         return Err(CliError::Usage(format!(
             "--threshold {}: use a positive distance in metres, e.g. 0.05",
@@ -135,16 +137,21 @@ pub fn run(args: ReconstructArgs) -> Result<(), CliError> {
     })
     .map_err(|e| CliError::Usage(e.to_string()))?;
     bar.finish_and_clear();
-    println!("scene      {}", args.scene.display());
-    println!("out        {}", args.out.display());
-    println!(
+    outln!(out, "scene      {}", args.scene.display());
+    outln!(out, "out        {}", args.out.display());
+    outln!(
+        out,
         "fused      {} captures, {} images in {} ticks ({:.1} s fusing)",
-        result.stats.captures, result.stats.images, result.ticks, result.stats.seconds
+        result.stats.captures,
+        result.stats.images,
+        result.ticks,
+        result.stats.seconds
     );
-    println!(
+    outln!(
+        out,
         "visible    {:.1}% of the ground-truth surface was seen",
         result.visible_fraction * 100.0
     );
-    print!("{}", result.to_markdown());
+    write!(out, "{}", result.to_markdown()).map_err(CliError::Output)?;
     Ok(())
 }

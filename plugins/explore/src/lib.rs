@@ -16,6 +16,7 @@
 
 pub mod coverage;
 pub mod explored;
+pub mod picture;
 pub mod planners;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -74,9 +75,15 @@ pub struct Exploration {
     /// The tick at which the planner had nothing left to assign (the building is explored
     /// as far as the map tells).
     pub exhausted_at: Option<u32>,
+    /// Wall time spent in the planner and the coverage measurements, seconds (not
+    /// deterministic).
+    pub seconds: f64,
     /// Sweep routes (Sweep planner), one per robot, and how far along each robot is.
     routes: Vec<Vec<Cell>>,
     route_next: Vec<usize>,
+    /// Robots the last update had no goal for.
+    idle: BTreeSet<u32>,
+    camera_height: f32,
     /// Cells where a robot stood waiting for a goal (Viewpoints: never chosen again).
     visited: BTreeSet<Cell>,
     coverage_end: Option<f64>,
@@ -205,8 +212,11 @@ impl Plugin for ExplorePlugin {
             goals_given: 0,
             reassignments: 0,
             exhausted_at: None,
+            seconds: 0.0,
             route_next: vec![0; routes.len()],
             routes,
+            idle: BTreeSet::new(),
+            camera_height,
             visited: BTreeSet::new(),
             coverage_end,
             last_update: None,
@@ -236,6 +246,7 @@ pub fn explore(
     mut tables: ResMut<DistanceTables>,
     mut agents: Query<(&AgentId, &GridPos, &mut Goal, &EpisodeStats)>,
 ) {
+    let started = std::time::Instant::now();
     let ex = &mut *exploration;
     let tick = state.tick;
     let map = fleet.as_ref().and_then(|f| f.map(MapOwner::Fleet));
@@ -252,7 +263,11 @@ pub fn explore(
         })
         .collect();
     robots.sort_by_key(|r| r.id);
-    let anyone_waiting = robots.iter().any(|r| r.needs_goal);
+    // A robot that just reached its goal is served at once; one the planner had nothing for
+    // waits for the next scheduled update.
+    let anyone_waiting = robots
+        .iter()
+        .any(|r| r.needs_goal && !ex.idle.contains(&r.id));
     ex.visited
         .extend(robots.iter().filter(|r| r.needs_goal).map(|r| r.cell));
     if due || anyone_waiting {
@@ -275,14 +290,72 @@ pub fn explore(
         }
         let assigned: Vec<(u32, Option<Cell>)> = match ex.spec.planner {
             ExplorePlanner::Frontier => {
-                assign_frontiers(&robots, &ex.frontiers, &grid.map, grid.version, &mut tables)
+                let mut a = assign_frontiers(
+                    &robots,
+                    &ex.frontiers,
+                    &ex.visited,
+                    &grid.map,
+                    grid.version,
+                    &mut tables,
+                );
+                // No frontier left for a robot: what the map still lacks lies behind low
+                // furniture or under the robots themselves, so the robot goes on to the
+                // best viewpoint (the Viewpoints rule) until none sees anything new.
+                if let Some(m) = map
+                    && a.iter().any(|(_, g)| g.is_none())
+                {
+                    let stuck: BTreeSet<u32> = a
+                        .iter()
+                        .filter(|(_, g)| g.is_none())
+                        .map(|(id, _)| *id)
+                        .collect();
+                    let others: Vec<Robot> = robots
+                        .iter()
+                        .map(|r| {
+                            let given = a.iter().find(|(id, _)| *id == r.id).and_then(|(_, g)| *g);
+                            match given {
+                                Some(g) => Robot {
+                                    goal: g,
+                                    needs_goal: false,
+                                    ..*r
+                                },
+                                None => Robot {
+                                    needs_goal: stuck.contains(&r.id),
+                                    ..*r
+                                },
+                            }
+                        })
+                        .collect();
+                    let more = assign_viewpoints(
+                        &others,
+                        &ex.explored,
+                        m,
+                        &world_cfg,
+                        ex.camera_height,
+                        &ex.visited,
+                        VIEW_RANGE,
+                        ex.spec.viewpoint_stride,
+                        &grid.map,
+                        grid.version,
+                        &mut tables,
+                    );
+                    for (id, g) in more {
+                        if let Some(slot) = a.iter_mut().find(|(i, _)| *i == id) {
+                            slot.1 = g;
+                        }
+                    }
+                }
+                a
             }
             ExplorePlanner::Viewpoints => match map {
-                Some(_) => assign_viewpoints(
+                Some(m) => assign_viewpoints(
                     &robots,
                     &ex.explored,
+                    m,
+                    &world_cfg,
+                    ex.camera_height,
                     &ex.visited,
-                    VIEW_RANGE / world_cfg.cell_size,
+                    VIEW_RANGE,
                     ex.spec.viewpoint_stride,
                     &grid.map,
                     grid.version,
@@ -309,6 +382,11 @@ pub fn explore(
                 })
                 .collect(),
         };
+        ex.idle = assigned
+            .iter()
+            .filter(|(_, g)| g.is_none())
+            .map(|(id, _)| *id)
+            .collect();
         let mut new_goal: BTreeMap<u32, Cell> = BTreeMap::new();
         let mut any_goal = false;
         for (id, g) in assigned {
@@ -354,4 +432,5 @@ pub fn explore(
             state.target_reached = true;
         }
     }
+    ex.seconds += started.elapsed().as_secs_f64();
 }

@@ -22,7 +22,9 @@ use panofleet_explore::Exploration;
 use panofleet_explore::picture::exploration_frame;
 use panofleet_mapping::{FleetMaps, MapOwner, ground_truth_mesh};
 use panofleet_systems::mapping::evaluation::{evaluate_points, mesh_points};
-use panofleet_systems::mapping::{EvalOptions, MeshOptions, evaluate_meshes, extract_mesh};
+use panofleet_systems::mapping::{
+    EvalOptions, MeshOptions, Sampling, evaluate_meshes, extract_mesh,
+};
 use panofleet_systems::metrics::{TrajectoryLog, summarize};
 use panofleet_systems::render::topdown;
 use panofleet_systems::validation::{GoalRule, validate_episode};
@@ -150,11 +152,17 @@ pub struct FleetRun {
     pub update_bytes: u64,
     /// Wall time of the run, seconds (not deterministic).
     pub seconds: f64,
-    /// Of which rendering the cameras' frames, seconds.
+    /// Of which building the world (with the coverage target's renders), seconds.
+    pub build_seconds: f64,
+    /// Of which the ticks, seconds.
+    pub loop_seconds: f64,
+    /// Of which meshing and evaluating the final map, seconds.
+    pub evaluation_seconds: f64,
+    /// Of the ticks, rendering the cameras' frames, seconds.
     pub capture_seconds: f64,
-    /// Of which fusing them into the map, seconds.
+    /// Of the ticks, fusing the frames into the map, seconds.
     pub mapping_seconds: f64,
-    /// Of which the exploration planner and the coverage measurements, seconds.
+    /// Of the ticks, the exploration planner and the coverage measurements, seconds.
     pub explore_seconds: f64,
     /// (tick, coverage, metres) at each measurement.
     pub curve: Vec<(u32, f64, f64)>,
@@ -172,9 +180,9 @@ impl FleetRun {
         self.goals_reached as f64 / self.ticks.max(1) as f64
     }
 
-    /// Ticks per second of wall time.
+    /// Ticks per second of wall time (the ticks alone).
     pub fn ticks_per_second(&self) -> f64 {
-        self.ticks as f64 / self.seconds.max(1e-9)
+        self.ticks as f64 / self.loop_seconds.max(1e-9)
     }
 }
 
@@ -287,6 +295,7 @@ pub fn run_one(
         .threads(threads)
         .build()?;
     sim.world_mut().insert_resource(TrajectoryLog::default());
+    let build_seconds = started.elapsed().as_secs_f64();
     let starts: Vec<Cell> = sim.agents().iter().map(|a| a.position).collect();
     let max = sim.resource::<EpisodeConfig>().max_steps;
     let map = sim.resource::<OccupancyGrid>().map.clone();
@@ -311,6 +320,8 @@ pub fn run_one(
         }
         progress(ticks, max, coverage);
     }
+    let loop_seconds = started.elapsed().as_secs_f64() - build_seconds;
+    let evaluation_started = Instant::now();
     let summary = summarize(&mut sim);
     let validator = validate_episode(&sim, &starts, GoalRule::NotRequired)
         .err()
@@ -337,7 +348,12 @@ pub fn run_one(
     let (precision, recall) = if mesh.is_empty() {
         (0.0, 0.0)
     } else {
-        let eval = EvalOptions::default();
+        // The mesh is sampled at 2 cm spacing (the evaluation's down-sampling voxel) rather
+        // than 1 cm: the same points after down-sampling, a quarter of the work on a floor.
+        let eval = EvalOptions {
+            sampling: Sampling::Uniform { density: 2500.0 },
+            ..EvalOptions::default()
+        };
         let precision = evaluate_meshes(&mesh, &ground_truth, None, &eval, &parallelism)
             .map_err(|e| file_error(Path::new("evaluation"))(e.to_string()))?
             .precision;
@@ -400,6 +416,9 @@ pub fn run_one(
         image_bytes: stats.image_bytes,
         update_bytes: stats.update_bytes,
         seconds: started.elapsed().as_secs_f64(),
+        build_seconds,
+        loop_seconds,
+        evaluation_seconds: evaluation_started.elapsed().as_secs_f64(),
         capture_seconds,
         mapping_seconds: stats.seconds,
         explore_seconds: ex.seconds,
@@ -784,21 +803,25 @@ fn write_report(
         }
     }
     // Where the time goes.
-    s.push_str("\n## Where the time goes\n\nWall time of each run split into rendering the cameras' frames, fusing them into the map, the exploration planner with its coverage measurements, and the rest (policy, motion, physics, metrics). Measured on the machine that ran the study; only ratios within one run mean anything.\n\n| planner | policy | robots | seconds | render | fuse | explore | rest |\n|---|---|---|---|---|---|---|---|\n");
+    s.push_str("\n## Where the time goes\n\nWall time of each run: building the world (with the coverage target's renders from every second free cell), the ticks — split into rendering the cameras' frames, fusing them into the map, the exploration planner with its coverage measurements, and the rest (policy, motion, physics, metrics) — and meshing and evaluating the final map. Measured on the machine that ran the study, which other work shared; only ratios within one run mean much.\n\n| planner | policy | robots | build s | ticks s | ticks/s | render | fuse | explore | rest | evaluation s |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in runs {
-        let rest = (r.seconds - r.capture_seconds - r.mapping_seconds - r.explore_seconds).max(0.0);
-        let pct = |x: f64| format!("{:.0}%", 100.0 * x / r.seconds.max(1e-9));
+        let rest =
+            (r.loop_seconds - r.capture_seconds - r.mapping_seconds - r.explore_seconds).max(0.0);
+        let pct = |x: f64| format!("{:.0}%", 100.0 * x / r.loop_seconds.max(1e-9));
         let _ = writeln!(
             s,
-            "| {} | `{}` | {} | {:.1} | {} | {} | {} | {} |",
+            "| {} | `{}` | {} | {:.1} | {:.1} | {:.1} | {} | {} | {} | {} | {:.1} |",
             r.planner,
             r.policy,
             r.robots,
-            r.seconds,
+            r.build_seconds,
+            r.loop_seconds,
+            r.ticks_per_second(),
             pct(r.capture_seconds),
             pct(r.mapping_seconds),
             pct(r.explore_seconds),
-            pct(rest)
+            pct(rest),
+            r.evaluation_seconds
         );
     }
     write_atomic(doc, |w| w.write_all(s.as_bytes()))
@@ -836,6 +859,9 @@ mod tests {
             image_bytes: 100,
             update_bytes: 50,
             seconds: 1.0,
+            build_seconds: 0.1,
+            loop_seconds: 0.8,
+            evaluation_seconds: 0.1,
             capture_seconds: 0.5,
             mapping_seconds: 0.2,
             explore_seconds: 0.1,

@@ -147,7 +147,7 @@ fn lifelong(policy: &str) -> (u32, Cell, u32) {
 
 #[test]
 fn every_goal_seeking_policy_follows_a_goal_changed_mid_episode() {
-    for policy in ["Greedy()", "Pibt()", "Pibt(swap: true)"] {
+    for policy in ["Greedy()", "Pibt()", "Pibt(swap: true)", "Lacam()"] {
         let (reached, at, _) = lifelong(policy);
         assert_eq!(at, Cell::new(4, 1), "{policy}");
         assert_eq!(reached, 2, "{policy}: both goals, each counted once");

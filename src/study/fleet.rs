@@ -779,7 +779,7 @@ fn write_report(
             title: format!("{}: speed-up to 95% coverage", scene.name),
             x_axis: "robots".into(),
             y_axis: "speed-up against one robot".into(),
-            log_x: true,
+            log_x: false,
             y_range: (0.0, top * 1.05),
             series,
         };

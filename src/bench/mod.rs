@@ -4,7 +4,7 @@
 //! thesis eq. 2.6) and plots (thesis Figures 2.2–2.6, Table 2.2). See docs/benchmarking.md.
 
 mod merge;
-mod plot;
+pub(crate) mod plot;
 mod policies;
 mod report;
 mod runner;

@@ -28,7 +28,8 @@ const LEGEND_ROW: u32 = 24;
 /// 14-px sans-serif legend font.
 const LEGEND_TEXT_X: u32 = 44;
 const LEGEND_CHAR_WIDTH: u32 = 8;
-const FONT: &str = "sans-serif";
+/// The embedded font's family name (also used by the studies' charts, src/study/plot.rs).
+pub(crate) const FONT: &str = "sans-serif";
 
 /// One plotted quantity.
 struct Metric {
@@ -96,7 +97,7 @@ struct Chart {
 
 /// Line colours: ten well-separated hues (the common "category 10" set), then plotters'
 /// 99-colour palette.
-fn series_color(i: usize) -> RGBAColor {
+pub(crate) fn series_color(i: usize) -> RGBAColor {
     const CATEGORY10: [(u8, u8, u8); 10] = [
         (0x1f, 0x77, 0xb4),
         (0xff, 0x7f, 0x0e),
@@ -115,7 +116,8 @@ fn series_color(i: usize) -> RGBAColor {
     }
 }
 
-fn ensure_font() -> Result<(), String> {
+/// Registers the embedded DejaVu Sans once per process.
+pub(crate) fn ensure_font() -> Result<(), String> {
     static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
     REGISTERED
         .get_or_init(|| {

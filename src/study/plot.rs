@@ -1,17 +1,17 @@
-//! Line charts of a study, as PNG and SVG (plotters, with the DejaVu Sans font embedded): a
-//! numeric x axis (optionally logarithmic), one line per series through the means, a band from
-//! the smallest to the largest value of the draws at each x.
+//! Line charts of a study, as PNG and SVG (plotters, with the font and colours of the bench
+//! plots, src/bench/plot.rs): a numeric x axis (optionally logarithmic), one line per series
+//! through the means, a band from the smallest to the largest value of the draws at each x.
 
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
 use panofleet_engine::io::write_atomic;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use crate::bench::plot::{FONT, ensure_font, series_color};
+
 const WIDTH: u32 = 960;
 const HEIGHT: u32 = 600;
-const FONT: &str = "sans-serif";
 
 /// One series: at each x, the mean and the range of the draws.
 #[derive(Clone, Debug, PartialEq)]
@@ -39,34 +39,6 @@ pub struct LineChart {
     pub y_range: (f64, f64),
     /// The series.
     pub series: Vec<Series>,
-}
-
-fn ensure_font() -> Result<(), String> {
-    static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
-    REGISTERED
-        .get_or_init(|| {
-            plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular())
-                .map_err(|_| "the embedded DejaVu Sans font could not be loaded".to_string())
-        })
-        .clone()
-}
-
-/// Ten well-separated hues (the "category 10" set).
-fn colour(i: usize) -> RGBColor {
-    const CATEGORY10: [(u8, u8, u8); 10] = [
-        (0x1f, 0x77, 0xb4),
-        (0xff, 0x7f, 0x0e),
-        (0x2c, 0xa0, 0x2c),
-        (0xd6, 0x27, 0x28),
-        (0x94, 0x67, 0xbd),
-        (0x8c, 0x56, 0x4b),
-        (0xe3, 0x77, 0xc2),
-        (0x7f, 0x7f, 0x7f),
-        (0xbc, 0xbd, 0x22),
-        (0x17, 0xbe, 0xcf),
-    ];
-    let (r, g, b) = CATEGORY10[i % CATEGORY10.len()];
-    RGBColor(r, g, b)
 }
 
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &LineChart) -> Result<(), String>
@@ -100,7 +72,7 @@ where
                 .draw()
                 .map_err(e)?;
             for (i, s) in c.series.iter().enumerate() {
-                let col = colour(i);
+                let col = series_color(i);
                 let band: Vec<(f64, f64)> = s
                     .points
                     .iter()

@@ -28,6 +28,7 @@ use panofleet_engine::distance::DistanceTables;
 use panofleet_engine::prelude::*;
 use panofleet_engine::scene::{ExplorePlanner, ExploreSpec, MapSharing, MissionSpec};
 use panofleet_mapping::{FleetMaps, MapOwner};
+use panofleet_systems::mapping::TsdfVolume;
 use serde::Serialize;
 
 use coverage::{CoverageSettings, CoverageTarget};
@@ -233,6 +234,31 @@ impl Plugin for ExplorePlugin {
     }
 }
 
+/// The Viewpoints rule with the exploration's settings (the Viewpoints planner, and the
+/// Frontier planner once no frontier is left for a robot).
+fn viewpoint_goals(
+    ex: &Exploration,
+    map: &TsdfVolume,
+    world: &WorldConfig,
+    grid: &OccupancyGrid,
+    robots: &[Robot],
+    tables: &mut DistanceTables,
+) -> Vec<(u32, Option<Cell>)> {
+    assign_viewpoints(
+        robots,
+        &ex.explored,
+        map,
+        world,
+        ex.camera_height,
+        &ex.visited,
+        VIEW_RANGE,
+        ex.spec.viewpoint_stride,
+        &grid.map,
+        grid.version,
+        tables,
+    )
+}
+
 /// Record: projects the fleet's map onto the grid, gives new goals to the robots that need
 /// them, and measures coverage on schedule (and sets the episode's target once reached).
 #[allow(clippy::too_many_arguments)]
@@ -304,42 +330,19 @@ pub fn explore(
                 if let Some(m) = map
                     && a.iter().any(|(_, g)| g.is_none())
                 {
-                    let stuck: BTreeSet<u32> = a
-                        .iter()
-                        .filter(|(_, g)| g.is_none())
-                        .map(|(id, _)| *id)
-                        .collect();
+                    // Robots given a frontier keep it; those given none ask again.
                     let others: Vec<Robot> = robots
                         .iter()
-                        .map(|r| {
-                            let given = a.iter().find(|(id, _)| *id == r.id).and_then(|(_, g)| *g);
-                            match given {
-                                Some(g) => Robot {
-                                    goal: g,
-                                    needs_goal: false,
-                                    ..*r
-                                },
-                                None => Robot {
-                                    needs_goal: stuck.contains(&r.id),
-                                    ..*r
-                                },
-                            }
+                        .map(|r| match a.iter().find(|(id, _)| *id == r.id) {
+                            Some((_, Some(g))) => Robot {
+                                goal: *g,
+                                needs_goal: false,
+                                ..*r
+                            },
+                            _ => *r,
                         })
                         .collect();
-                    let more = assign_viewpoints(
-                        &others,
-                        &ex.explored,
-                        m,
-                        &world_cfg,
-                        ex.camera_height,
-                        &ex.visited,
-                        VIEW_RANGE,
-                        ex.spec.viewpoint_stride,
-                        &grid.map,
-                        grid.version,
-                        &mut tables,
-                    );
-                    for (id, g) in more {
+                    for (id, g) in viewpoint_goals(ex, m, &world_cfg, &grid, &others, &mut tables) {
                         if let Some(slot) = a.iter_mut().find(|(i, _)| *i == id) {
                             slot.1 = g;
                         }
@@ -348,19 +351,7 @@ pub fn explore(
                 a
             }
             ExplorePlanner::Viewpoints => match map {
-                Some(m) => assign_viewpoints(
-                    &robots,
-                    &ex.explored,
-                    m,
-                    &world_cfg,
-                    ex.camera_height,
-                    &ex.visited,
-                    VIEW_RANGE,
-                    ex.spec.viewpoint_stride,
-                    &grid.map,
-                    grid.version,
-                    &mut tables,
-                ),
+                Some(m) => viewpoint_goals(ex, m, &world_cfg, &grid, &robots, &mut tables),
                 None => robots
                     .iter()
                     .filter(|r| r.needs_goal)

@@ -31,8 +31,11 @@ pub struct SamplingMap {
     pub intrinsics: PinholeIntrinsics,
     /// Per output pixel: ERP index of the top-left tap, or `SEAM | i` (see `seams`).
     base: Vec<u32>,
-    /// Per output pixel: x fraction | y fraction << 8, in 1/256 pixel.
+    /// Per output pixel: x fraction | y fraction << 8, in 1/256 pixel (depth, grey).
     frac: Vec<u16>,
+    /// Per output pixel: x fraction | y fraction << 8, in 1/32 pixel (0..=32, RGB; OpenCV's
+    /// `INTER_BITS = 5`).
+    frac32: Vec<u16>,
     /// ERP indices of the four taps (top-left, top-right, bottom-left, bottom-right) of
     /// pixels across the ±180° seam or a pole.
     seams: Vec<[u32; 4]>,
@@ -80,6 +83,7 @@ impl SamplingMap {
             intrinsics: *intrinsics,
             base: Vec::with_capacity(n),
             frac: Vec::with_capacity(n),
+            frac32: Vec::with_capacity(n),
             seams: Vec::new(),
             nearest: Vec::with_capacity(n),
             z_per_range: Vec::with_capacity(n),
@@ -121,6 +125,7 @@ impl SamplingMap {
                     ]);
                 }
                 map.frac.push(fx | fy << 8);
+                map.frac32.push((fx + 4) >> 3 | ((fy + 4) >> 3) << 8);
                 map.nearest
                     .push(index(cx.round() as i64, cy.round() as i64));
                 map.z_per_range.push((1.0 / cam.length()) as f32);
@@ -175,37 +180,43 @@ impl SamplingMap {
         });
     }
 
-    /// Bilinear RGB of the output pixels `k0..k0 + out.len() / 3`.
+    /// Bilinear RGB of the output pixels `k0..k0 + out.len() / 3`, taps in 1/32 pixel.
+    ///
+    /// SIMD within a register: a pixel's three channels sit in 21-bit lanes of one `u64`
+    /// (bits 0, 21 and 42), so the four weighted taps take four multiplications for all
+    /// channels. No lane overflows: 255 · 32 · 32 + 512 < 2¹⁸.
     pub fn sample_rgb_from(&self, erp: &[u8], out: &mut [u8], k0: usize) {
+        #[inline(always)]
+        fn lanes(p: &[u8]) -> u64 {
+            p[0] as u64 | (p[1] as u64) << 21 | (p[2] as u64) << 42
+        }
+        const HALF: u64 = 512 | 512 << 21 | 512 << 42;
         let ew3 = self.erp_width as usize * 3;
         let n = out.len() / 3;
         let base = &self.base[k0..k0 + n];
-        let frac = &self.frac[k0..k0 + n];
-        for k in 0..n {
-            let b = base[k];
-            let f = frac[k] as u32;
-            let (fx, fy) = (f & 0xff, f >> 8);
-            let (gx, gy) = (256 - fx, 256 - fy);
-            let px = &mut out[k * 3..k * 3 + 3];
-            if b & SEAM == 0 {
+        let frac = &self.frac32[k0..k0 + n];
+        for ((px, &b), &f) in out.chunks_exact_mut(3).zip(base).zip(frac) {
+            let (fx, fy) = ((f & 0xff) as u64, (f >> 8) as u64);
+            let (gx, gy) = (32 - fx, 32 - fy);
+            let (tl, tr, bl, br) = if b & SEAM == 0 {
                 let i = b as usize * 3;
                 let top = &erp[i..i + 6];
                 let bottom = &erp[i + ew3..i + ew3 + 6];
-                for ch in 0..3 {
-                    let t = top[ch] as u32 * gx + top[ch + 3] as u32 * fx;
-                    let u = bottom[ch] as u32 * gx + bottom[ch + 3] as u32 * fx;
-                    px[ch] = ((t * gy + u * fy + 32768) >> 16) as u8;
-                }
+                (
+                    lanes(&top[..3]),
+                    lanes(&top[3..]),
+                    lanes(&bottom[..3]),
+                    lanes(&bottom[3..]),
+                )
             } else {
                 let s = self.seams[(b & !SEAM) as usize];
-                let p = |i: u32| &erp[i as usize * 3..i as usize * 3 + 3];
-                let (a, bb, c, d) = (p(s[0]), p(s[1]), p(s[2]), p(s[3]));
-                for ch in 0..3 {
-                    let t = a[ch] as u32 * gx + bb[ch] as u32 * fx;
-                    let u = c[ch] as u32 * gx + d[ch] as u32 * fx;
-                    px[ch] = ((t * gy + u * fy + 32768) >> 16) as u8;
-                }
-            }
+                let p = |i: u32| lanes(&erp[i as usize * 3..i as usize * 3 + 3]);
+                (p(s[0]), p(s[1]), p(s[2]), p(s[3]))
+            };
+            let v = (tl * gx + tr * fx) * gy + (bl * gx + br * fx) * fy + HALF;
+            px[0] = (v >> 10) as u8;
+            px[1] = (v >> 31) as u8;
+            px[2] = (v >> 52) as u8;
         }
     }
 

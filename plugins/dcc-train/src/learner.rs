@@ -76,7 +76,6 @@ fn runtime_forward(
     buffers: &mut DccBuffers,
 ) {
     let m = step.members();
-    let obs: Vec<f32> = step.observations.iter().map(|&v| v as f32).collect();
     let mut hidden: Vec<f32> = step.hidden.iter().map(|&v| from_bf16(v)).collect();
     if let Some(h) = member0 {
         hidden[..HIDDEN].copy_from_slice(h);
@@ -97,7 +96,7 @@ fn runtime_forward(
         .collect();
     let offsets = vec![0u32; m + 1];
     let input = StepInput {
-        observations: &obs,
+        observations: &step.observations,
         positions: &positions,
         neighbour_offsets: &offsets,
         neighbours: &[],

@@ -48,8 +48,8 @@ pub fn from_bf16(x: u16) -> f32 {
 pub struct TickView<'a> {
     /// Window side l.
     pub fov: Fov,
-    /// `[agents × 6l²]` observations.
-    pub observations: &'a [f32],
+    /// `[agents × 6l²]` observations (bytes, 0 or 1).
+    pub observations: &'a [u8],
     /// `[agents × 256]` GRU states entering the tick.
     pub hidden: &'a [f32],
     /// Previous actions.
@@ -108,11 +108,8 @@ impl TickView<'_> {
         let origin = self.positions[agent];
         for &m in &members {
             let m = m as usize;
-            step.observations.extend(
-                self.observations[m * obs_len..(m + 1) * obs_len]
-                    .iter()
-                    .map(|&v| (v > 0.5) as u8),
-            );
+            step.observations
+                .extend_from_slice(&self.observations[m * obs_len..(m + 1) * obs_len]);
             step.hidden.extend(
                 self.hidden[m * HIDDEN..(m + 1) * HIDDEN]
                     .iter()
@@ -182,7 +179,7 @@ mod tests {
     fn a_team_holds_partners_and_their_request_senders_and_only_their_pairs() {
         let fov = Fov::new(3).unwrap();
         let n = 5;
-        let obs: Vec<f32> = (0..n * 54).map(|k| (k % 2) as f32).collect();
+        let obs: Vec<u8> = (0..n * 54).map(|k| (k % 2) as u8).collect();
         let hidden = vec![0.5; n * HIDDEN];
         let positions: Vec<Cell> = (0..n as i32).map(|i| Cell::new(i, 0)).collect();
         // 0 requests 1; 2 requests 1; 3 requests 4 (unrelated).
@@ -211,7 +208,7 @@ mod tests {
         assert_eq!(t.last_actions, vec![NO_ACTION; 3]);
         assert_eq!(
             &t.observations[54..108],
-            &obs[54..108].iter().map(|&v| v as u8).collect::<Vec<_>>()[..]
+            &obs[54..108]
         );
         let capped = view.team(0, 2, None);
         assert_eq!(capped.members(), 2);

@@ -25,7 +25,7 @@ fn gru_chunk_rows(samples: usize) -> usize {
 pub(crate) struct CausalBuffers {
     sample_agent: Vec<u32>,
     own_sample: Vec<usize>,
-    observations: Vec<f32>,
+    observations: Vec<u8>,
     latent: Vec<f32>,
     hidden_gates: Vec<f32>,
     sample_hidden: Vec<f32>,
@@ -148,7 +148,7 @@ impl DccNetwork {
                 e += count;
             }
         } else {
-            c.observations.resize(samples * obs_len, 0.0);
+            c.observations.resize(samples * obs_len, 0);
             for i in 0..n {
                 let own = &input.observations[i * obs_len..(i + 1) * obs_len];
                 let s0 = c.own_sample[i];
@@ -166,7 +166,7 @@ impl DccNetwork {
                     let q = input.positions[j as usize];
                     let (wr, wc) = (q.row - p.row + radius, q.col - p.col + radius);
                     debug_assert!(wr >= 0 && wc >= 0 && (wr as usize) < l && (wc as usize) < l);
-                    dst[wr as usize * l + wc as usize] = 0.0;
+                    dst[wr as usize * l + wc as usize] = 0;
                 }
             }
             self.encoder

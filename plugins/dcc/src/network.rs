@@ -18,8 +18,9 @@ use crate::weights::DccWeights;
 /// One tick's inputs, by agent id.
 #[derive(Clone, Copy, Debug)]
 pub struct StepInput<'a> {
-    /// `[agents × 6 × l × l]` observations (the Sense stage's buffer).
-    pub observations: &'a [f32],
+    /// `[agents × 6 × l × l]` observations, one byte (0 or 1) per value (the Sense stage's
+    /// buffer; the encoder widens them to floats as it reorders its input).
+    pub observations: &'a [u8],
     /// Each agent's cell.
     pub positions: &'a [Cell],
     /// CSR offsets of the neighbour lists (agents + 1 entries).
@@ -287,7 +288,7 @@ mod tests {
     /// (so that agents differ); the neighbour lists are the agents within Chebyshev distance 1.
     struct Tick {
         positions: Vec<Cell>,
-        observations: Vec<f32>,
+        observations: Vec<u8>,
         offsets: Vec<u32>,
         neighbours: Vec<u32>,
         last_actions: Vec<Option<Action>>,
@@ -299,20 +300,20 @@ mod tests {
         let (l, len) = (3usize, fov.observation_len());
         let positions: Vec<Cell> = cells.iter().map(|&(r, c)| Cell::new(r, c)).collect();
         let n = positions.len();
-        let mut observations = vec![0.0; n * len];
+        let mut observations = vec![0u8; n * len];
         let (mut offsets, mut neighbours) = (vec![0u32], Vec::new());
         for (i, p) in positions.iter().enumerate() {
             let obs = &mut observations[i * len..(i + 1) * len];
             for (j, q) in positions.iter().enumerate() {
                 let (dr, dc) = (q.row - p.row, q.col - p.col);
                 if j != i && dr.abs() <= 1 && dc.abs() <= 1 {
-                    obs[(dr + 1) as usize * l + (dc + 1) as usize] = 1.0;
+                    obs[(dr + 1) as usize * l + (dc + 1) as usize] = 1;
                     neighbours.push(j as u32);
                 }
             }
             offsets.push(neighbours.len() as u32);
             for k in 0..4 * l * l {
-                obs[2 * l * l + k] = ((k + 3 * i) % 5 == 0) as u8 as f32;
+                obs[2 * l * l + k] = ((k + 3 * i) % 5 == 0) as u8;
             }
         }
         let hidden = (0..n * HIDDEN)
@@ -349,7 +350,7 @@ mod tests {
             let mut observations = self.observations[i * len..(i + 1) * len].to_vec();
             if let Some(q) = clear {
                 let p = self.positions[i];
-                observations[((q.row - p.row + 1) * 3 + q.col - p.col + 1) as usize] = 0.0;
+                observations[((q.row - p.row + 1) * 3 + q.col - p.col + 1) as usize] = 0;
             }
             Tick {
                 positions: vec![self.positions[i]],

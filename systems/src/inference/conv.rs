@@ -173,16 +173,43 @@ impl Conv2d {
     }
 }
 
+/// A value a network input can be given in: floats, or bytes (the observation buffer's
+/// 0/1 values), widened to floats where the input is first reordered.
+pub trait InputValue: Copy + Send + Sync {
+    /// The value as a float.
+    fn to_f32(self) -> f32;
+}
+
+impl InputValue for f32 {
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self
+    }
+}
+
+impl InputValue for u8 {
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self as f32
+    }
+}
+
 /// Reorders `samples` channel-first inputs (`[samples × channels × side × side]`, PyTorch's
-/// NCHW) into channel-last (`[samples × side × side × channels]`).
-pub fn chw_to_hwc(input: &[f32], samples: usize, channels: usize, side: usize, out: &mut [f32]) {
+/// NCHW) into channel-last floats (`[samples × side × side × channels]`).
+pub fn chw_to_hwc<T: InputValue>(
+    input: &[T],
+    samples: usize,
+    channels: usize,
+    side: usize,
+    out: &mut [f32],
+) {
     let pixels = side * side;
     for s in 0..samples {
         let src = &input[s * channels * pixels..(s + 1) * channels * pixels];
         let dst = &mut out[s * channels * pixels..(s + 1) * channels * pixels];
         for c in 0..channels {
             for p in 0..pixels {
-                dst[p * channels + c] = src[c * pixels + p];
+                dst[p * channels + c] = src[c * pixels + p].to_f32();
             }
         }
     }

@@ -26,7 +26,7 @@ pub mod stack;
 
 pub use activation::{Activation, argmax, sigmoid, tanh};
 pub use attention::attend_senders;
-pub use conv::Conv2d;
+pub use conv::{Conv2d, InputValue};
 pub use gru::GruCell;
 pub use linear::Linear;
 pub use norm::LayerNorm;

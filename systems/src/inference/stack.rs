@@ -14,7 +14,7 @@ use std::cell::RefCell;
 use panofleet_engine::resources::Parallelism;
 
 use super::InferenceError;
-use super::conv::{Conv2d, chw_to_hwc};
+use super::conv::{Conv2d, InputValue, chw_to_hwc};
 
 /// Convolutions applied in sequence to `channels × side × side` inputs.
 #[derive(Clone, Debug)]
@@ -143,9 +143,9 @@ impl ConvStack {
 
     /// Runs the stack on `samples` channel-first inputs (`[samples × C × side × side]`) into
     /// `out` (`[samples × out_len]`).
-    pub fn forward(
+    pub fn forward<T: InputValue>(
         &self,
-        input: &[f32],
+        input: &[T],
         samples: usize,
         out: &mut [f32],
         parallelism: &Parallelism,
@@ -177,9 +177,9 @@ impl ConvStack {
     /// cached pre-activations; chunking depends only on the counts, so any thread count
     /// gives the same bits.
     #[allow(clippy::too_many_arguments)]
-    pub fn forward_with_edits(
+    pub fn forward_with_edits<T: InputValue>(
         &self,
-        input: &[f32],
+        input: &[T],
         samples: usize,
         edits: &[InputEdit],
         out: &mut [f32],
@@ -259,9 +259,9 @@ impl ConvStack {
         }
     }
 
-    fn forward_chunk_cached(
+    fn forward_chunk_cached<T: InputValue>(
         &self,
-        input: &[f32],
+        input: &[T],
         samples: usize,
         pre: &mut [f32],
         s: &mut Scratch,
@@ -289,9 +289,9 @@ impl ConvStack {
     }
 
     /// Pushes each edit's change through the layers as a delta on the changed rectangle.
-    fn edit_chunk(
+    fn edit_chunk<T: InputValue>(
         &self,
-        input: &[f32],
+        input: &[T],
         pre: &[f32],
         edits: &[InputEdit],
         out: &mut [f32],
@@ -310,8 +310,9 @@ impl ConvStack {
         delta.resize(n * cin0, 0.0);
         for (e, ed) in edits.iter().enumerate() {
             let (r, c, ch) = (ed.row as usize, ed.col as usize, ed.channel as usize);
-            let old =
-                input[ed.sample as usize * self.in_len() + ch * pixels_in + r * self.in_side + c];
+            let old = input
+                [ed.sample as usize * self.in_len() + ch * pixels_in + r * self.in_side + c]
+                .to_f32();
             delta[e * cin0 + ch] = ed.value - old;
             rects.push([r, r, c, c]);
             offsets.push(e);
@@ -434,7 +435,13 @@ impl ConvStack {
         }
     }
 
-    fn forward_chunk(&self, input: &[f32], samples: usize, out: &mut [f32], s: &mut Scratch) {
+    fn forward_chunk<T: InputValue>(
+        &self,
+        input: &[T],
+        samples: usize,
+        out: &mut [f32],
+        s: &mut Scratch,
+    ) {
         let Scratch { a, b, im2col } = s;
         a.resize(samples * self.in_len(), 0.0);
         chw_to_hwc(input, samples, self.in_channels, self.in_side, a);

@@ -15,8 +15,10 @@ use panofleet_engine::prelude::*;
 pub struct Observations {
     /// Window side l.
     pub fov: Fov,
-    /// Agents × 6 × l × l values in {0, 1}, row-major per channel.
-    pub data: Vec<f32>,
+    /// Agents × 6 × l × l values in {0, 1} as bytes, row-major per channel (a quarter of
+    /// the memory traffic of floats; the DCC encoder widens them while it reorders its
+    /// input, and [`Observations::agent_f32`] gives floats to any other consumer).
+    pub data: Vec<u8>,
     /// Neighbour list of agent i: `neighbours[offsets[i]..offsets[i + 1]]`, ascending ids.
     pub neighbours: Vec<u32>,
     /// Offsets into `neighbours` (agents + 1 entries).
@@ -33,10 +35,23 @@ impl Observations {
         self.fov.observation_len()
     }
 
-    /// Agent `i`'s observation.
-    pub fn agent(&self, i: usize) -> &[f32] {
+    /// Agent `i`'s observation, one byte (0 or 1) per value.
+    pub fn agent(&self, i: usize) -> &[u8] {
         let n = self.agent_len();
         &self.data[i * n..(i + 1) * n]
+    }
+
+    /// Agent `i`'s observation as floats (0.0 or 1.0), written into `out`
+    /// ([`Observations::agent_len`] values).
+    pub fn agent_f32(&self, i: usize, out: &mut [f32]) {
+        for (o, &v) in out.iter_mut().zip(self.agent(i)) {
+            *o = v as f32;
+        }
+    }
+
+    /// Every agent's observation as floats (`[agents × 6 × l × l]`).
+    pub fn to_f32(&self) -> Vec<f32> {
+        self.data.iter().map(|&v| v as f32).collect()
     }
 
     /// Agent `i`'s neighbours (agents in its window, ascending ids, itself excluded).
@@ -156,17 +171,22 @@ impl PaddedPlanes {
         }
     }
 
+    /// The goal's static plane: bit 0 the blocked plane (the boundary's value outside the
+    /// map), bits 1–4 the closer moves up, down, left, right (0 outside). One plane holds
+    /// five of the six channels, so a window is two row copies per row, not three.
     fn closer_for(&mut self, map: &GridMap, table: &DistanceTable) -> Arc<Vec<u8>> {
         let (pad, width) = (self.pad, self.width);
+        let blocked = &self.blocked;
         self.closer
             .entry(table.goal())
             .or_insert_with(|| {
-                let rows = map.height() as usize + 2 * pad;
-                let mut plane = vec![0u8; width * rows];
+                let mut plane = blocked.clone();
                 let w = map.width() as usize;
                 for (r, src) in table.closer_moves().chunks(w).enumerate() {
                     let start = (r + pad) * width + pad;
-                    plane[start..start + w].copy_from_slice(src);
+                    for (p, &m) in plane[start..start + w].iter_mut().zip(src) {
+                        *p |= m << 1;
+                    }
                 }
                 Arc::new(plane)
             })
@@ -191,7 +211,7 @@ pub fn fill_observations(
     let per_agent = fov.observation_len();
     let slots = l * l - 1;
     obs.fov = fov;
-    obs.data.resize(n * per_agent, 0.0);
+    obs.data.resize(n * per_agent, 0);
     obs.planes
         .prepare(map, grid_version, l / 2, boundary, &index.positions);
     obs.planes.agent_closer.truncate(n);
@@ -230,13 +250,10 @@ pub fn fill_observations(
                 .enumerate()
             {
                 let i = chunk * CHUNK_AGENTS + k;
-                let window = Window {
-                    planes,
-                    closer: &planes.agent_closer[i].1,
-                    corner: planes.padded_index(index.positions[i])
-                        - planes.pad * planes.width
-                        - planes.pad,
-                };
+                let window = Window::of(planes, index, i);
+                if let Some(ahead) = (i + TOUCH_AHEAD < n).then(|| Window::of(planes, index, i + TOUCH_AHEAD)) {
+                    std::hint::black_box(ahead.touch(l));
+                }
                 match l {
                     3 => window.write::<3, 9>(i, index, agent_out, slot),
                     5 => window.write::<5, 25>(i, index, agent_out, slot),
@@ -245,21 +262,43 @@ pub fn fill_observations(
                     11 => window.write::<11, 121>(i, index, agent_out, slot),
                     _ => window.write_any(l, i, index, agent_out, slot),
                 }
+                let count = slot[0] as usize;
+                sort_ids(&mut slot[1..1 + count]);
             }
         },
     );
     obs.offsets.clear();
     obs.offsets.push(0);
     obs.neighbours.clear();
-    for i in 0..n {
-        let slot = &mut scratch[i * (slots + 1)..(i + 1) * (slots + 1)];
+    for slot in scratch[..n * (slots + 1)].chunks_exact(slots + 1) {
         let count = slot[0] as usize;
-        let ids = &mut slot[1..1 + count];
-        ids.sort_unstable();
-        obs.neighbours.extend_from_slice(ids);
+        obs.neighbours.extend_from_slice(&slot[1..1 + count]);
         obs.offsets.push(obs.neighbours.len() as u32);
     }
     obs.slots = scratch;
+}
+
+/// How many agents ahead [`Window::touch`] reads.
+const TOUCH_AHEAD: usize = 2;
+
+/// Sorts a window's neighbour ids (distinct, usually a few) in place. Up to 16 ids are
+/// placed by rank (each id's position is the number of smaller ids), which has no
+/// data-dependent branch: the ids arrive in scan order, so a comparison sort's branches
+/// would be mispredicted about half the time.
+#[inline]
+fn sort_ids(ids: &mut [u32]) {
+    const RANKED: usize = 16;
+    let n = ids.len();
+    if n > RANKED {
+        ids.sort_unstable();
+        return;
+    }
+    let mut copy = [u32::MAX; RANKED];
+    copy[..n].copy_from_slice(ids);
+    for &v in &copy[..n] {
+        let rank: usize = copy.iter().map(|&u| (u < v) as usize).sum();
+        ids[rank] = v;
+    }
 }
 
 /// One agent's window in the padded planes.
@@ -270,82 +309,94 @@ struct Window<'a> {
     corner: usize,
 }
 
-impl Window<'_> {
-    /// Side `L` and area `LL = L²` known at compile time: row copies and the widening loops
-    /// have fixed lengths (no calls, and the loops vectorise).
+impl<'a> Window<'a> {
+    /// Agent `i`'s window.
+    #[inline]
+    fn of(planes: &'a PaddedPlanes, index: &AgentIndex, i: usize) -> Self {
+        Window {
+            planes,
+            closer: &planes.agent_closer[i].1,
+            corner: planes.padded_index(index.positions[i]) - planes.pad * planes.width - planes.pad,
+        }
+    }
+
+    /// Side `L` and area `LL = L²` known at compile time: the row copies and the bit
+    /// loops have fixed lengths (no calls, and the loops vectorise). The occupancy rows are
+    /// copied straight into channel 0; the five other channels are the bits of the goal's
+    /// static plane.
     #[inline]
     fn write<const L: usize, const LL: usize>(
         &self,
         i: usize,
         index: &AgentIndex,
-        out: &mut [f32],
+        out: &mut [u8],
         neighbours: &mut [u32],
     ) {
-        let mut occupied = [0u8; LL];
-        let mut blocked = [0u8; LL];
-        let mut closer = [0u8; LL];
-        let w = self.planes.width;
-        for wr in 0..L {
-            let src = self.corner + wr * w;
-            let dst = wr * L;
-            occupied[dst..dst + L].copy_from_slice(&self.planes.occupied[src..src + L]);
-            blocked[dst..dst + L].copy_from_slice(&self.planes.blocked[src..src + L]);
-            closer[dst..dst + L].copy_from_slice(&self.closer[src..src + L]);
-        }
-        occupied[LL / 2] = 0;
         let (ch_agents, rest) = out.split_at_mut(LL);
-        let (ch_obst, rest) = rest.split_at_mut(LL);
-        let (ch_up, rest) = rest.split_at_mut(LL);
-        let (ch_down, rest) = rest.split_at_mut(LL);
-        let (ch_left, rest) = rest.split_at_mut(LL);
-        let ch_right = &mut rest[..LL];
-        widen_fixed::<LL>(ch_agents, &occupied, 0);
-        widen_fixed::<LL>(ch_obst, &blocked, 0);
-        widen_fixed::<LL>(ch_up, &closer, 0);
-        widen_fixed::<LL>(ch_down, &closer, 1);
-        widen_fixed::<LL>(ch_left, &closer, 2);
-        widen_fixed::<LL>(ch_right, &closer, 3);
-        self.list_neighbours(L, i, index, &occupied, neighbours);
+        let ch_agents: &mut [u8; LL] = ch_agents.try_into().expect("a channel has LL cells");
+        let mut statics = [0u8; LL];
+        let w = self.planes.width;
+        let span = (L - 1) * w + L;
+        let occupied = &self.planes.occupied[self.corner..self.corner + span];
+        let plane = &self.closer[self.corner..self.corner + span];
+        for wr in 0..L {
+            let (src, dst) = (wr * w, wr * L);
+            ch_agents[dst..dst + L].copy_from_slice(&occupied[src..src + L]);
+            statics[dst..dst + L].copy_from_slice(&plane[src..src + L]);
+        }
+        ch_agents[LL / 2] = 0;
+        for (bit, ch) in rest.chunks_exact_mut(LL).take(5).enumerate() {
+            let ch: &mut [u8; LL] = ch.try_into().expect("a channel has LL cells");
+            for k in 0..LL {
+                ch[k] = (statics[k] >> bit) & 1;
+            }
+        }
+        self.list_neighbours(L, i, index, ch_agents, neighbours);
     }
 
-    /// Any odd side, with per-thread scratch planes.
+    /// Reads one byte of every row of the window (its result unused), so that the rows of
+    /// an agent processed a little later are on their way into the cache while this one is
+    /// written: with many goals their planes do not fit in the cache.
+    #[inline(always)]
+    fn touch(&self, l: usize) -> u8 {
+        let w = self.planes.width;
+        let mut acc = 0u8;
+        for wr in 0..l {
+            acc ^= self.closer[self.corner + wr * w];
+        }
+        acc
+    }
+
+    /// Any odd side, with per-thread scratch for the static plane's window.
     fn write_any(
         &self,
         l: usize,
         i: usize,
         index: &AgentIndex,
-        out: &mut [f32],
+        out: &mut [u8],
         neighbours: &mut [u32],
     ) {
         thread_local! {
             static SCRATCH: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
         }
         let ll = l * l;
-        SCRATCH.with_borrow_mut(|scratch| {
-            scratch.resize(3 * ll, 0);
-            let (occupied, rest) = scratch.split_at_mut(ll);
-            let (blocked, closer) = rest.split_at_mut(ll);
+        SCRATCH.with_borrow_mut(|statics| {
+            statics.resize(ll, 0);
+            let (ch_agents, rest) = out.split_at_mut(ll);
             let w = self.planes.width;
             for wr in 0..l {
                 let src = self.corner + wr * w;
                 let dst = wr * l;
-                occupied[dst..dst + l].copy_from_slice(&self.planes.occupied[src..src + l]);
-                blocked[dst..dst + l].copy_from_slice(&self.planes.blocked[src..src + l]);
-                closer[dst..dst + l].copy_from_slice(&self.closer[src..src + l]);
+                ch_agents[dst..dst + l].copy_from_slice(&self.planes.occupied[src..src + l]);
+                statics[dst..dst + l].copy_from_slice(&self.closer[src..src + l]);
             }
-            occupied[ll / 2] = 0;
-            let (ch_agents, rest) = out.split_at_mut(ll);
-            let (ch_obst, rest) = rest.split_at_mut(ll);
-            let (ch_up, rest) = rest.split_at_mut(ll);
-            let (ch_down, rest) = rest.split_at_mut(ll);
-            let (ch_left, ch_right) = rest.split_at_mut(ll);
-            widen(ch_agents, occupied, 0);
-            widen(ch_obst, blocked, 0);
-            widen(ch_up, closer, 0);
-            widen(ch_down, closer, 1);
-            widen(ch_left, closer, 2);
-            widen(ch_right, closer, 3);
-            self.list_neighbours(l, i, index, occupied, neighbours);
+            ch_agents[ll / 2] = 0;
+            for (bit, ch) in rest.chunks_exact_mut(ll).take(5).enumerate() {
+                for (o, &b) in ch.iter_mut().zip(statics.iter()) {
+                    *o = (b >> bit) & 1;
+                }
+            }
+            self.list_neighbours(l, i, index, ch_agents, neighbours);
         });
     }
 
@@ -390,20 +441,3 @@ impl Window<'_> {
     }
 }
 
-/// [`widen`] with the length known at compile time (unrolled and vectorised).
-#[inline(always)]
-fn widen_fixed<const LL: usize>(out: &mut [f32], bits: &[u8; LL], shift: u32) {
-    let out: &mut [f32; LL] = out.try_into().expect("a channel has LL cells");
-    for k in 0..LL {
-        out[k] = f32::from_bits((((bits[k] as u32) >> shift) & 1).wrapping_neg() & 0x3F80_0000);
-    }
-}
-
-/// `out[k] = bit `shift` of `bits[k]`, as 0.0 or 1.0 (built from the float's bits, no
-/// int → float conversion, so the loop vectorises).
-#[inline(always)]
-fn widen(out: &mut [f32], bits: &[u8], shift: u32) {
-    for (o, b) in out.iter_mut().zip(bits) {
-        *o = f32::from_bits((((*b as u32) >> shift) & 1).wrapping_neg() & 0x3F80_0000);
-    }
-}

@@ -38,11 +38,11 @@ fn traces(dir: &Path) -> Vec<Trace> {
         .collect()
 }
 
-fn observations(step: &serde_json::Value) -> Vec<f32> {
+fn observations(step: &serde_json::Value) -> Vec<u8> {
     let mut out = Vec::new();
     for agent in step["obs"].as_array().unwrap() {
         for channel in agent.as_array().unwrap() {
-            out.extend(channel.as_str().unwrap().bytes().map(|b| (b - b'0') as f32));
+            out.extend(channel.as_str().unwrap().bytes().map(|b| b - b'0'));
         }
     }
     out

@@ -30,8 +30,11 @@ fn run(threads: usize) -> (u64, u64) {
     let mut obs_hash = 0xcbf2_9ce4_8422_2325u64;
     for _ in 0..100 {
         sim.tick();
-        for v in &sim.resource::<Observations>().data {
-            obs_hash = (obs_hash ^ v.to_bits() as u64).wrapping_mul(0x0000_0100_0000_01B3);
+        // Hashed as the floats the buffer held before it held bytes, so the recorded hash
+        // still pins the same values.
+        for &v in &sim.resource::<Observations>().data {
+            obs_hash =
+                (obs_hash ^ (v as f32).to_bits() as u64).wrapping_mul(0x0000_0100_0000_01B3);
         }
     }
     (sim.world_hash(), obs_hash)

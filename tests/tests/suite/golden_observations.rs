@@ -9,7 +9,7 @@ use panofleet::systems::observation::Observations;
 use panofleet_tests::*;
 
 #[derive(Resource, Default)]
-struct Captured(Vec<Vec<f32>>);
+struct Captured(Vec<Vec<u8>>);
 
 fn capture(obs: Res<Observations>, mut c: ResMut<Captured>) {
     c.0.push(obs.data.clone());
@@ -84,7 +84,7 @@ fn check_observations(dir: &std::path::Path) {
                             let v = got[i * per_agent + ch * 81 + k];
                             assert_eq!(
                                 v,
-                                (b - b'0') as f32,
+                                b - b'0',
                                 "{}: step {t} agent {i} channel {ch} cell {k}",
                                 file.display()
                             );

@@ -206,10 +206,7 @@ mod tests {
         assert_eq!(t.offsets, vec![(0, 0), (1, 0), (2, 0)]);
         assert_eq!((t.action, t.expert), (0, 2));
         assert_eq!(t.last_actions, vec![NO_ACTION; 3]);
-        assert_eq!(
-            &t.observations[54..108],
-            &obs[54..108]
-        );
+        assert_eq!(&t.observations[54..108], &obs[54..108]);
         let capped = view.team(0, 2, None);
         assert_eq!(capped.members(), 2);
         assert_eq!(capped.pairs, vec![(0, 1)]);

@@ -251,7 +251,9 @@ pub fn fill_observations(
             {
                 let i = chunk * CHUNK_AGENTS + k;
                 let window = Window::of(planes, index, i);
-                if let Some(ahead) = (i + TOUCH_AHEAD < n).then(|| Window::of(planes, index, i + TOUCH_AHEAD)) {
+                if let Some(ahead) =
+                    (i + TOUCH_AHEAD < n).then(|| Window::of(planes, index, i + TOUCH_AHEAD))
+                {
                     std::hint::black_box(ahead.touch(l));
                 }
                 match l {
@@ -316,7 +318,9 @@ impl<'a> Window<'a> {
         Window {
             planes,
             closer: &planes.agent_closer[i].1,
-            corner: planes.padded_index(index.positions[i]) - planes.pad * planes.width - planes.pad,
+            corner: planes.padded_index(index.positions[i])
+                - planes.pad * planes.width
+                - planes.pad,
         }
     }
 
@@ -440,4 +444,3 @@ impl<'a> Window<'a> {
         neighbours[0] = found as u32;
     }
 }
-

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3};
 use panofleet_engine::components::Material;
+use wide::{f32x4, i32x4};
 
 /// Side of the ceiling and floor tiles, metres.
 pub const TILE: f32 = 0.6;
@@ -288,27 +289,128 @@ fn unit(h: u32) -> f32 {
     (h >> 8) as f32 * (1.0 / 16_777_216.0)
 }
 
-/// Value noise in [0, 1] on a unit lattice.
+/// Period of the value-noise lattice, cells: every pattern repeats after this many cells of
+/// its own frequency (170 m for the coarsest, plaster's 1.5 cycles per metre).
+const LATTICE: usize = 256;
+/// Row stride of [`lattice`]: one extra column and row repeat the first, so a cell's four
+/// corners are at four fixed offsets from its first.
+const LATTICE_STRIDE: usize = LATTICE + 1;
+
+/// The value-noise lattice: a value in [0, 1) per cell corner, drawn once from [`hash3`] and
+/// shared by every pattern (each seed and octave reads it at its own offset), so a corner
+/// costs one table read instead of one hash.
+fn lattice() -> &'static [f32] {
+    static TABLE: std::sync::OnceLock<Vec<f32>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = Vec::with_capacity(LATTICE_STRIDE * LATTICE_STRIDE);
+        for y in 0..LATTICE_STRIDE {
+            for x in 0..LATTICE_STRIDE {
+                let (x, y) = ((x % LATTICE) as i32, (y % LATTICE) as i32);
+                t.push(unit(hash3(x, y, 0x6c8e_9cf5)));
+            }
+        }
+        t
+    })
+}
+
+/// Where the lattice is read for `seed`: a column and a row offset.
 #[inline]
+fn lattice_offset(seed: u32) -> (i32, i32) {
+    let h = seed.wrapping_mul(0x9e37_79b9);
+    ((h >> 24) as i32, ((h >> 16) & 0xff) as i32)
+}
+
+/// Value noise in [0, 1] on a unit lattice: smoothstep interpolation of the lattice values
+/// at the cell's four corners (the scalar form of one lane of [`fbm`]; tests compare them).
+#[cfg(test)]
 fn value_noise(x: f32, y: f32, seed: u32) -> f32 {
+    let table = lattice();
     let (xf, yf) = (ffloor(x), ffloor(y));
-    let (ix, iy) = (xf as i32, yf as i32);
+    let (ox, oy) = lattice_offset(seed);
+    let ix = (xf as i32).wrapping_add(ox) as usize & (LATTICE - 1);
+    let iy = (yf as i32).wrapping_add(oy) as usize & (LATTICE - 1);
     let (tx, ty) = (x - xf, y - yf);
     let sx = tx * tx * (3.0 - 2.0 * tx);
     let sy = ty * ty * (3.0 - 2.0 * ty);
-    let a = unit(hash3(ix, iy, seed));
-    let b = unit(hash3(ix + 1, iy, seed));
-    let c = unit(hash3(ix, iy + 1, seed));
-    let d = unit(hash3(ix + 1, iy + 1, seed));
+    let i = iy * LATTICE_STRIDE + ix;
+    let (a, b) = (table[i], table[i + 1]);
+    let (c, d) = (table[i + LATTICE_STRIDE], table[i + LATTICE_STRIDE + 1]);
     let top = a + (b - a) * sx;
     let bottom = c + (d - c) * sx;
     top + (bottom - top) * sy
 }
 
 /// Fractal noise in about [−1, 1]: `octaves` octaves from `freq` cycles per metre, each
-/// faded out as the pixel footprint approaches its wavelength (no aliasing).
+/// faded out as the pixel footprint approaches its wavelength (no aliasing). Four octaves
+/// are evaluated at once, one per lane of an `f32x4` (every lane does the scalar
+/// operations in the scalar order), and added to the sum in octave order.
 #[inline]
 fn fbm(uv: Vec2, freq: f32, octaves: u32, footprint: f32, seed: u32) -> f32 {
+    let table = lattice();
+    let mut sum = 0.0;
+    let (mut f, mut amp) = (freq, 0.5f32);
+    let mut o = 0;
+    while o < octaves {
+        let lanes = (octaves - o).min(4) as usize;
+        let mut fs = [0.0f32; 4];
+        let mut amps = [0.0f32; 4];
+        let mut offsets = ([0i32; 4], [0i32; 4]);
+        for k in 0..4 {
+            fs[k] = f;
+            amps[k] = if k < lanes { amp } else { 0.0 };
+            let (ox, oy) = lattice_offset(seed.wrapping_add(o + k as u32));
+            (offsets.0[k], offsets.1[k]) = (ox, oy);
+            f *= 2.0;
+            amp *= 0.5;
+        }
+        let fv = f32x4::from_array(fs);
+        let fade = (f32x4::splat(2.0) - f32x4::splat(2.0 * footprint) * fv)
+            .max(f32x4::ZERO)
+            .min(f32x4::ONE);
+        // The scalar loop stops at the first faded-out octave; later ones fade out too.
+        if fade.to_array()[0] <= 0.0 {
+            break;
+        }
+        let x = f32x4::splat(uv.x) * fv;
+        let y = f32x4::splat(uv.y) * fv;
+        let (xf, yf) = (x.floor(), y.floor());
+        let mask = i32x4::splat(LATTICE as i32 - 1);
+        let ix = (xf.trunc_int() + i32x4::from_array(offsets.0)) & mask;
+        let iy = (yf.trunc_int() + i32x4::from_array(offsets.1)) & mask;
+        let first = ((iy << 8u32) + iy + ix).to_array();
+        let corner = |d: usize| {
+            f32x4::from_array([
+                table[first[0] as usize + d],
+                table[first[1] as usize + d],
+                table[first[2] as usize + d],
+                table[first[3] as usize + d],
+            ])
+        };
+        let (a, b) = (corner(0), corner(1));
+        let (c, d) = (corner(LATTICE_STRIDE), corner(LATTICE_STRIDE + 1));
+        let (tx, ty) = (x - xf, y - yf);
+        let (two, three) = (f32x4::splat(2.0), f32x4::splat(3.0));
+        let sx = tx * tx * (three - two * tx);
+        let sy = ty * ty * (three - two * ty);
+        let top = a + (b - a) * sx;
+        let bottom = c + (d - c) * sx;
+        let v = top + (bottom - top) * sy;
+        let terms = (f32x4::from_array(amps) * fade * (v * two - f32x4::ONE)).to_array();
+        for (k, t) in terms.into_iter().enumerate().take(lanes) {
+            // Faded-out lanes hold ±0: the scalar loop would have stopped before them.
+            if fade.to_array()[k] <= 0.0 {
+                return sum;
+            }
+            sum += t;
+        }
+        o += 4;
+    }
+    sum
+}
+
+/// The scalar form of [`fbm`] (tests compare them bit for bit).
+#[cfg(test)]
+fn fbm_scalar(uv: Vec2, freq: f32, octaves: u32, footprint: f32, seed: u32) -> f32 {
     let mut sum = 0.0;
     let mut amp = 0.5;
     let mut f = freq;
@@ -613,5 +715,57 @@ impl LightRig {
             }
         }
         e
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fbm_in_lanes_is_the_scalar_loop_bit_for_bit() {
+        // Octave counts 1–6 (two batches of lanes), footprints from sharp to faded out,
+        // coordinates of both signs and far from the origin.
+        let mut k = 0u32;
+        for octaves in 1..=6 {
+            for &footprint in &[1e-4f32, 0.003, 0.02, 0.09, 0.3, 2.0] {
+                for _ in 0..200 {
+                    k = k.wrapping_add(1);
+                    let h = hash1(k);
+                    let uv = Vec2::new(
+                        (h & 0xffff) as f32 / 300.0 - 100.0,
+                        (h >> 16) as f32 / 7.0 - 4000.0,
+                    );
+                    let (freq, seed) = (0.5 + (h % 97) as f32 * 0.3, h ^ 0x55);
+                    let simd = fbm(uv, freq, octaves, footprint, seed);
+                    let scalar = fbm_scalar(uv, freq, octaves, footprint, seed);
+                    assert_eq!(
+                        simd.to_bits(),
+                        scalar.to_bits(),
+                        "{uv} {freq} {octaves} {footprint}"
+                    );
+                    assert!(simd.abs() <= 1.0);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn value_noise_is_continuous_across_cells_and_the_lattice_period() {
+        for &(x, y) in &[
+            (3.0f32, 7.5f32),
+            (-1.0, 0.25),
+            (255.999, 12.0),
+            (256.0, -3.0),
+        ] {
+            let a = value_noise(x - 1e-3, y, 9);
+            let b = value_noise(x + 1e-3, y, 9);
+            assert!((a - b).abs() < 1e-2, "({x}, {y}): {a} vs {b}");
+            assert!((0.0..1.0).contains(&a));
+        }
+        // One lattice period along either axis is the same value.
+        let base = value_noise(10.25, 4.75, 3);
+        assert_eq!(base, value_noise(10.25 + LATTICE as f32, 4.75, 3));
+        assert_eq!(base, value_noise(10.25, 4.75 - LATTICE as f32, 3));
     }
 }

@@ -33,8 +33,7 @@ fn run(threads: usize) -> (u64, u64) {
         // Hashed as the floats the buffer held before it held bytes, so the recorded hash
         // still pins the same values.
         for &v in &sim.resource::<Observations>().data {
-            obs_hash =
-                (obs_hash ^ (v as f32).to_bits() as u64).wrapping_mul(0x0000_0100_0000_01B3);
+            obs_hash = (obs_hash ^ (v as f32).to_bits() as u64).wrapping_mul(0x0000_0100_0000_01B3);
         }
     }
     (sim.world_hash(), obs_hash)

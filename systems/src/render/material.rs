@@ -426,33 +426,48 @@ fn fbm_scalar(uv: Vec2, freq: f32, octaves: u32, footprint: f32, seed: u32) -> f
     sum
 }
 
-/// Box-filtered periodic line mask: the fraction of [x − w/2, x + w/2] (w = footprint)
+/// The box filter of one pixel's footprint: its width (at least 0.1 mm) and the inverse,
+/// computed once per shaded point so the patterns multiply rather than divide.
+#[derive(Clone, Copy, Debug)]
+struct PixelFilter {
+    w: f32,
+    inv_w: f32,
+}
+
+impl PixelFilter {
+    #[inline]
+    fn new(footprint: f32) -> Self {
+        let w = footprint.max(1e-4);
+        Self { w, inv_w: 1.0 / w }
+    }
+}
+
+/// Box-filtered periodic line mask: the fraction of [x − w/2, x + w/2] (w = the footprint)
 /// covered by lines of width `line` repeating every `period` (lines start at multiples of
-/// the period).
-#[inline]
-fn lines(x: f32, period: f32, line: f32, footprint: f32) -> f32 {
-    let w = footprint.max(1e-4);
+/// the period). Called with constant periods, whose inverses fold at compile time.
+#[inline(always)]
+fn lines(x: f32, period: f32, line: f32, f: PixelFilter) -> f32 {
+    let inv_period = 1.0 / period;
     let integral = |t: f32| {
-        let k = ffloor(t / period);
+        let k = ffloor(t * inv_period);
         k * line + (t - k * period).min(line)
     };
-    if w > period * 8.0 {
-        return line / period;
+    if f.w > period * 8.0 {
+        return line * inv_period;
     }
-    ((integral(x + 0.5 * w) - integral(x - 0.5 * w)) / w).clamp(0.0, 1.0)
+    ((integral(x + 0.5 * f.w) - integral(x - 0.5 * f.w)) * f.inv_w).clamp(0.0, 1.0)
 }
 
 /// Box-filtered step: the fraction of the footprint around `x` with x > `edge`.
-#[inline]
-fn above(x: f32, edge: f32, footprint: f32) -> f32 {
-    let w = footprint.max(1e-4);
-    ((x - edge) / w + 0.5).clamp(0.0, 1.0)
+#[inline(always)]
+fn above(x: f32, edge: f32, f: PixelFilter) -> f32 {
+    ((x - edge) * f.inv_w + 0.5).clamp(0.0, 1.0)
 }
 
 /// Box-filtered indicator of `lo < x < hi`.
-#[inline]
-fn inside(x: f32, lo: f32, hi: f32, footprint: f32) -> f32 {
-    above(x, lo, footprint) * (1.0 - above(x, hi, footprint))
+#[inline(always)]
+fn inside(x: f32, lo: f32, hi: f32, f: PixelFilter) -> f32 {
+    above(x, lo, f) * (1.0 - above(x, hi, f))
 }
 
 fn hsv(h: f32, s: f32, v: f32) -> Vec3 {
@@ -485,6 +500,7 @@ impl Shader {
     pub fn albedo(&self, surface: Surface, sp: &SurfacePoint) -> Vec3 {
         let seed = self.seed;
         let fp = sp.footprint;
+        let pf = PixelFilter::new(fp);
         let uv = sp.uv;
         match surface {
             Surface::Plaster => {
@@ -492,7 +508,7 @@ impl Shader {
                 let n = fbm(uv, 1.5, 4, fp, seed ^ 0x11);
                 let mut c = base * (1.0 + 0.10 * n);
                 // Skirting board along the floor.
-                let skirting = 1.0 - above(sp.p.z, 0.09, fp);
+                let skirting = 1.0 - above(sp.p.z, 0.09, pf);
                 c = c.lerp(Vec3::new(0.22, 0.16, 0.12), skirting);
                 // A poster on some faces (vertical faces only).
                 if sp.n.z.abs() < 0.5 && sp.face.y > 0.3 {
@@ -505,12 +521,12 @@ impl Shader {
             }
             Surface::Brick => {
                 let (bw, bh, mortar) = (0.225, 0.075, 0.012);
-                let row = ffloor(uv.y / bh);
+                let row = ffloor(uv.y * (1.0 / bh));
                 let shift = if (row as i32) & 1 == 0 { 0.0 } else { bw * 0.5 };
-                let col = ffloor((uv.x + shift) / bw);
+                let col = ffloor((uv.x + shift) * (1.0 / bw));
                 let m = 1.0
-                    - (1.0 - lines(uv.y, bh, mortar, fp))
-                        * (1.0 - lines(uv.x + shift, bw, mortar, fp));
+                    - (1.0 - lines(uv.y, bh, mortar, pf))
+                        * (1.0 - lines(uv.x + shift, bw, mortar, pf));
                 let h = hash3(col as i32, row as i32, seed ^ 0x22);
                 let tint = 0.75 + 0.5 * unit(h);
                 let brick = Vec3::new(0.45, 0.17, 0.10)
@@ -520,7 +536,7 @@ impl Shader {
             }
             Surface::Wood => {
                 let plank = 0.14;
-                let idx = ffloor(uv.y / plank);
+                let idx = ffloor(uv.y * (1.0 / plank));
                 let h = hash3(idx as i32, sp.key as i32, seed ^ 0x33);
                 let along = uv.x + unit(h) * 7.0;
                 let grain_fade = (2.0 - 2.0 * fp * 40.0).clamp(0.0, 1.0);
@@ -529,19 +545,19 @@ impl Shader {
                     + 0.5 * (1.0 - grain_fade);
                 let base = Vec3::new(0.42, 0.26, 0.13) * (0.8 + 0.4 * unit(h >> 3));
                 let c = base * (0.85 + 0.3 * rings);
-                let gap = lines(uv.y, plank, 0.004, fp);
-                let seam = lines(along, 1.2, 0.004, fp);
+                let gap = lines(uv.y, plank, 0.004, pf);
+                let seam = lines(along, 1.2, 0.004, pf);
                 c * (1.0 - 0.7 * gap.max(seam))
             }
             Surface::Concrete => {
                 let n = fbm(uv, 2.0, 5, fp, seed ^ 0x44);
                 let mut c = Vec3::splat(0.42 * (1.0 + 0.22 * n));
                 // Formwork panel joints and tie holes.
-                let joint = lines(uv.x, 1.2, 0.006, fp).max(lines(uv.y, 0.6, 0.006, fp));
+                let joint = lines(uv.x, 1.2, 0.006, pf).max(lines(uv.y, 0.6, 0.006, pf));
                 c *= 1.0 - 0.35 * joint;
                 let (cx, cy) = (fround(uv.x / 0.3) * 0.3, fround(uv.y / 0.3) * 0.3 + 0.15);
                 let d = Vec2::new(uv.x - cx, uv.y - cy).length();
-                let hole = 1.0 - above(d, 0.012, fp);
+                let hole = 1.0 - above(d, 0.012, pf);
                 if fround(cx / 0.3) as i32 % 2 == 0 {
                     c *= 1.0 - 0.6 * hole;
                 }
@@ -552,30 +568,30 @@ impl Shader {
                 let mut c = Vec3::new(0.48, 0.50, 0.53) * (1.0 + 0.12 * streak);
                 let (rx, ry) = (fround(uv.x / 0.25) * 0.25, fround(uv.y / 0.25) * 0.25);
                 let d = Vec2::new(uv.x - rx, uv.y - ry).length();
-                c *= 1.0 - 0.5 * (1.0 - above(d, 0.01, fp));
+                c *= 1.0 - 0.5 * (1.0 - above(d, 0.01, pf));
                 c
             }
             Surface::Fabric => {
                 let h = hash1(sp.key ^ seed ^ 0x66);
                 let base = hsv(unit(h), 0.55, 0.45);
-                let stripe = lines(uv.x, 0.12, 0.02, fp).max(lines(uv.y, 0.12, 0.02, fp));
+                let stripe = lines(uv.x, 0.12, 0.02, pf).max(lines(uv.y, 0.12, 0.02, pf));
                 let weave = fbm(uv, 60.0, 2, fp, seed ^ 0x67);
                 base * (1.0 + 0.15 * weave) * (1.0 - 0.45 * stripe)
             }
             Surface::Image(i) => self.textures.sample(i, uv, fp),
             Surface::FloorTiles => {
-                let (tx, ty) = (ffloor(uv.x / TILE), ffloor(uv.y / TILE));
+                let (tx, ty) = (ffloor(uv.x * (1.0 / TILE)), ffloor(uv.y * (1.0 / TILE)));
                 let h = hash3(tx as i32, ty as i32, seed ^ 0x77);
                 let tint = 0.85 + 0.3 * unit(h);
                 let marble = fbm(uv + Vec2::splat(unit(h) * 13.0), 3.0, 4, fp, seed ^ 0x78);
                 let tile = Vec3::new(0.55, 0.52, 0.46) * tint * (1.0 + 0.25 * marble);
-                let grout = lines(uv.x, TILE, 0.006, fp).max(lines(uv.y, TILE, 0.006, fp));
+                let grout = lines(uv.x, TILE, 0.006, pf).max(lines(uv.y, TILE, 0.006, pf));
                 tile.lerp(Vec3::new(0.16, 0.15, 0.14), grout)
             }
             Surface::CeilingTiles => {
                 let speckle = fbm(uv, 25.0, 3, fp, seed ^ 0x88);
                 let tile = Vec3::new(0.70, 0.70, 0.68) * (1.0 + 0.12 * speckle);
-                let bar = lines(uv.x, TILE, 0.024, fp).max(lines(uv.y, TILE, 0.024, fp));
+                let bar = lines(uv.x, TILE, 0.024, pf).max(lines(uv.y, TILE, 0.024, pf));
                 tile.lerp(Vec3::new(0.85, 0.85, 0.86), bar)
             }
             Surface::RobotShell(id) => {
@@ -583,15 +599,15 @@ impl Shader {
                 let colour = hsv(id as f32 * 0.381_966 + unit(h) * 0.05, 0.75, 0.7);
                 let z = sp.p.z;
                 // Dark bumper at the bottom, a light band with an id pattern above it.
-                let bumper = 1.0 - above(z, 0.08, fp);
-                let band = inside(z, 0.22, 0.30, fp);
-                let ticks = lines(uv.x, 0.1, 0.03 + 0.02 * ((id % 3) as f32), fp);
+                let bumper = 1.0 - above(z, 0.08, pf);
+                let band = inside(z, 0.22, 0.30, pf);
+                let ticks = lines(uv.x, 0.1, 0.03 + 0.02 * ((id % 3) as f32), pf);
                 let c = colour.lerp(Vec3::splat(0.9), band * (1.0 - ticks));
                 c.lerp(Vec3::splat(0.05), bumper)
             }
             Surface::Clothes => {
                 let weave = fbm(uv, 30.0, 2, fp, seed ^ 0x99);
-                let trousers = 1.0 - above(sp.p.z, 0.85, fp);
+                let trousers = 1.0 - above(sp.p.z, 0.85, pf);
                 Vec3::new(0.10, 0.18, 0.40).lerp(Vec3::new(0.12, 0.11, 0.10), trousers)
                     * (1.0 + 0.2 * weave)
             }
@@ -607,14 +623,14 @@ impl Shader {
         let width = (0.4 + 0.3 * unit(hash1(h))) * len;
         let lo_u = u0 + 0.5 * (len - width);
         let (lo_z, hi_z) = (1.0, 1.0 + width * (0.7 + 0.5 * unit(hash1(h ^ 7))));
-        let fp = sp.footprint;
-        let frame = inside(sp.uv.x, lo_u, lo_u + width, fp) * inside(sp.p.z, lo_z, hi_z, fp);
+        let pf = PixelFilter::new(sp.footprint);
+        let frame = inside(sp.uv.x, lo_u, lo_u + width, pf) * inside(sp.p.z, lo_z, hi_z, pf);
         if frame <= 0.0 {
             return wall;
         }
         let border = 0.025;
-        let art = inside(sp.uv.x, lo_u + border, lo_u + width - border, fp)
-            * inside(sp.p.z, lo_z + border, hi_z - border, fp);
+        let art = inside(sp.uv.x, lo_u + border, lo_u + width - border, pf)
+            * inside(sp.p.z, lo_z + border, hi_z - border, pf);
         let gx = ffloor(((sp.uv.x - lo_u - border) / (width - 2.0 * border)) * 4.0) as i32;
         let gy = ffloor(((sp.p.z - lo_z - border) / (hi_z - lo_z - 2.0 * border)) * 3.0) as i32;
         let ch = hash3(gx, gy, h);
@@ -676,8 +692,8 @@ impl LightRig {
 
     /// Whether (x, y) lies on a light panel (emissive ceiling).
     pub fn on_panel(&self, x: f32, y: f32) -> bool {
-        let i = fround((x - LIGHT_OFFSET) / LIGHT_SPACING) as i32;
-        let j = fround((y - LIGHT_OFFSET) / LIGHT_SPACING) as i32;
+        let i = fround((x - LIGHT_OFFSET) * (1.0 / LIGHT_SPACING)) as i32;
+        let j = fround((y - LIGHT_OFFSET) * (1.0 / LIGHT_SPACING)) as i32;
         if !self.has(i, j) {
             return false;
         }
@@ -698,8 +714,8 @@ impl LightRig {
     #[inline]
     pub fn irradiance(&self, p: Vec3, n: Vec3) -> f32 {
         let mut e = self.ambient * (0.8 + 0.2 * n.z) + 0.06 * (n.x * 0.6 + n.y * 0.8);
-        let i0 = ffloor((p.x - LIGHT_OFFSET) / LIGHT_SPACING) as i32;
-        let j0 = ffloor((p.y - LIGHT_OFFSET) / LIGHT_SPACING) as i32;
+        let i0 = ffloor((p.x - LIGHT_OFFSET) * (1.0 / LIGHT_SPACING)) as i32;
+        let j0 = ffloor((p.y - LIGHT_OFFSET) * (1.0 / LIGHT_SPACING)) as i32;
         for j in j0..=j0 + 1 {
             for i in i0..=i0 + 1 {
                 if !self.has(i, j) {
@@ -707,11 +723,11 @@ impl LightRig {
                 }
                 let c = Self::centre(i, j);
                 let l = Vec3::new(c.x - p.x, c.y - p.y, self.height - 0.01 - p.z);
+                // cos_surface · cos_panel / (d² + 0.3), with both cosines' 1/d folded into
+                // one division (no square root).
                 let d2 = l.length_squared();
-                let inv = 1.0 / d2.sqrt().max(1e-4);
-                let cos_surface = (n.dot(l) * inv).max(0.0);
-                let cos_panel = (l.z * inv).max(0.0);
-                e += self.intensity * cos_surface * cos_panel / (d2 + 0.3);
+                let cosines = n.dot(l).max(0.0) * l.z.max(0.0);
+                e += self.intensity * cosines / (d2.max(1e-8) * (d2 + 0.3));
             }
         }
         e

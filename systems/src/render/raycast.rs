@@ -212,7 +212,7 @@ fn render(
                         let range = s * range_factor;
                         let p =
                             Vec3::new(origin.x + dir.x * s, origin.y + dir.y * s, zc + slope * s);
-                        let ray = Vec3::new(dir.x, dir.y, slope) / range_factor;
+                        let ray = Vec3::new(dir.x, dir.y, slope) * (1.0 / range_factor);
                         let (colour, label) =
                             shade(ctx, p, ray, range, pixel_angle, part, list, &encoder);
                         let i = rr * w + c;

@@ -11,6 +11,7 @@ use std::sync::Arc;
 use glam::{DMat3, DVec3};
 use panofleet_engine::camera::ViewSpec;
 use panofleet_engine::resources::Parallelism;
+use wide::{bytemuck, i16x8, i32x4, u8x16};
 
 use super::pose::{PinholeIntrinsics, view_rotation};
 use super::raycast::RenderedImage;
@@ -33,12 +34,14 @@ pub struct SamplingMap {
     base: Vec<u32>,
     /// Per output pixel: x fraction | y fraction << 8, in 1/256 pixel (depth, grey).
     frac: Vec<u16>,
-    /// Per output pixel: x fraction | y fraction << 8, in 1/32 pixel (0..=32, RGB; OpenCV's
-    /// `INTER_BITS = 5`).
-    frac32: Vec<u16>,
+    /// Per output pixel: the RGB taps' row of [`bilinear_weights`], x + 33 y for the
+    /// fractions in 1/32 pixel (0..=32 each; OpenCV's `INTER_BITS = 5`).
+    weight_index: Vec<u16>,
     /// ERP indices of the four taps (top-left, top-right, bottom-left, bottom-right) of
     /// pixels across the ±180° seam or a pole.
     seams: Vec<[u32; 4]>,
+    /// The output pixel of each entry of `seams` (ascending).
+    seam_pixels: Vec<u32>,
     /// Per output pixel: the nearest ERP pixel (labels).
     nearest: Vec<u32>,
     /// Per output pixel: z-depth per metre of range (cosine to the optical axis).
@@ -83,8 +86,9 @@ impl SamplingMap {
             intrinsics: *intrinsics,
             base: Vec::with_capacity(n),
             frac: Vec::with_capacity(n),
-            frac32: Vec::with_capacity(n),
+            weight_index: Vec::with_capacity(n),
             seams: Vec::new(),
+            seam_pixels: Vec::new(),
             nearest: Vec::with_capacity(n),
             z_per_range: Vec::with_capacity(n),
         };
@@ -117,6 +121,7 @@ impl SamplingMap {
                     map.base.push((y0 * ew + x0) as u32);
                 } else {
                     map.base.push(SEAM | map.seams.len() as u32);
+                    map.seam_pixels.push((j * w + i) as u32);
                     map.seams.push([
                         index(x0, y0),
                         index(x0 + 1, y0),
@@ -125,7 +130,7 @@ impl SamplingMap {
                     ]);
                 }
                 map.frac.push(fx | fy << 8);
-                map.frac32.push((fx + 4) >> 3 | ((fy + 4) >> 3) << 8);
+                map.weight_index.push((fx + 4) / 8 + 33 * ((fy + 4) / 8));
                 map.nearest
                     .push(index(cx.round() as i64, cy.round() as i64));
                 map.z_per_range.push((1.0 / cam.length()) as f32);
@@ -180,43 +185,73 @@ impl SamplingMap {
         });
     }
 
-    /// Bilinear RGB of the output pixels `k0..k0 + out.len() / 3`, taps in 1/32 pixel.
-    ///
-    /// SIMD within a register: a pixel's three channels sit in 21-bit lanes of one `u64`
-    /// (bits 0, 21 and 42), so the four weighted taps take four multiplications for all
-    /// channels. No lane overflows: 255 · 32 · 32 + 512 < 2¹⁸.
+    /// Bilinear RGB of the output pixels `k0..k0 + out.len() / 3`, taps in 1/32 pixel
+    /// (OpenCV's `INTER_BITS = 5`), in 16-bit SIMD lanes: a pixel's left and right taps are
+    /// interleaved byte by byte (r, r, g, g, b, b), widened to `i16x8` and multiplied-and-
+    /// paired with their weights (`pmaddwd`), top and bottom rows in one register each;
+    /// their sum is the pixel's three channels. The weights come from a table by fraction.
     pub fn sample_rgb_from(&self, erp: &[u8], out: &mut [u8], k0: usize) {
-        #[inline(always)]
-        fn lanes(p: &[u8]) -> u64 {
-            p[0] as u64 | (p[1] as u64) << 21 | (p[2] as u64) << 42
-        }
-        const HALF: u64 = 512 | 512 << 21 | 512 << 42;
+        let table = bilinear_weights();
         let ew3 = self.erp_width as usize * 3;
         let n = out.len() / 3;
         let base = &self.base[k0..k0 + n];
-        let frac = &self.frac32[k0..k0 + n];
-        for ((px, &b), &f) in out.chunks_exact_mut(3).zip(base).zip(frac) {
-            let (fx, fy) = ((f & 0xff) as u64, (f >> 8) as u64);
-            let (gx, gy) = (32 - fx, 32 - fy);
-            let (tl, tr, bl, br) = if b & SEAM == 0 {
-                let i = b as usize * 3;
-                let top = &erp[i..i + 6];
-                let bottom = &erp[i + ew3..i + ew3 + 6];
-                (
-                    lanes(&top[..3]),
-                    lanes(&top[3..]),
-                    lanes(&bottom[..3]),
-                    lanes(&bottom[3..]),
-                )
-            } else {
-                let s = self.seams[(b & !SEAM) as usize];
-                let p = |i: u32| lanes(&erp[i as usize * 3..i as usize * 3 + 3]);
-                (p(s[0]), p(s[1]), p(s[2]), p(s[3]))
+        let weights = &self.weight_index[k0..k0 + n];
+        // A row's two taps from its six bytes: the left one with one byte more, the right one
+        // read from one byte earlier and shifted, so nothing past the frame is read.
+        let pair = |i: usize| {
+            let six: &[u8; 6] = erp[i..i + 6].try_into().expect("six bytes");
+            let left = u32::from_le_bytes(six[..4].try_into().expect("four bytes"));
+            let right = u32::from_le_bytes(six[2..].try_into().expect("four bytes")) >> 8;
+            (left, right)
+        };
+        let half = i32x4::splat(512);
+        let pixel = |tl: u32, tr: u32, bl: u32, br: u32, w: &(i16x8, i16x8)| {
+            let left = u8x16::from(bytemuck::cast::<[u32; 4], [u8; 16]>([tl, bl, 0, 0]));
+            let right = u8x16::from(bytemuck::cast::<[u32; 4], [u8; 16]>([tr, br, 0, 0]));
+            // [tl.r, tr.r, tl.g, tr.g, tl.b, tr.b, ·, ·, bl.r, br.r, …]
+            let taps = left.interleave_low(right);
+            let sum = i16x8::from_u8x16_low(taps).dot(w.0) + i16x8::from_u8x16_high(taps).dot(w.1);
+            // Lanes r, g, b (each at most 255) and 0, packed into the low four bytes.
+            let v: i32x4 = (sum + half) >> 10u32;
+            let v16 = i16x8::from_i32x8_saturate(bytemuck::cast([v, i32x4::ZERO]));
+            let bytes: [u32; 4] = bytemuck::cast(u8x16::narrow_i16x8(v16, i16x8::ZERO));
+            bytes[0].to_le_bytes()
+        };
+        // Every pixel as a plain 2×2 block (a seam pixel reads the frame's first block, a
+        // select rather than a branch), then seam pixels again from their taps. A frame of
+        // one row has seam pixels only.
+        let plain = if self.erp_height >= 2 { n } else { 0 };
+        for k in 0..plain {
+            let b = base[k];
+            let i = if b & SEAM == 0 { b as usize * 3 } else { 0 };
+            let ((tl, tr), (bl, br)) = (pair(i), pair(i + ew3));
+            let rgb0 = pixel(tl, tr, bl, br, &table[weights[k] as usize]);
+            // Four bytes at a time (the fourth is the next pixel's, written next); three
+            // for the last.
+            match out.get_mut(k * 3..k * 3 + 4) {
+                Some(px) => px.copy_from_slice(&rgb0),
+                None => out[k * 3..k * 3 + 3].copy_from_slice(&rgb0[..3]),
+            }
+        }
+        let first = self.seam_pixels.partition_point(|&p| (p as usize) < k0);
+        let last = self.seam_pixels.partition_point(|&p| (p as usize) < k0 + n);
+        for (s, &p) in self.seams[first..last]
+            .iter()
+            .zip(&self.seam_pixels[first..last])
+        {
+            let tap = |t: u32| {
+                let i = t as usize * 3;
+                u32::from_le_bytes([erp[i], erp[i + 1], erp[i + 2], 0])
             };
-            let v = (tl * gx + tr * fx) * gy + (bl * gx + br * fx) * fy + HALF;
-            px[0] = (v >> 10) as u8;
-            px[1] = (v >> 31) as u8;
-            px[2] = (v >> 52) as u8;
+            let k = p as usize - k0;
+            let rgb0 = pixel(
+                tap(s[0]),
+                tap(s[1]),
+                tap(s[2]),
+                tap(s[3]),
+                &table[weights[k] as usize],
+            );
+            out[k * 3..k * 3 + 3].copy_from_slice(&rgb0[..3]);
         }
     }
 
@@ -263,6 +298,24 @@ impl SamplingMap {
         self.sample_nearest(&erp.labels, &mut out.labels);
         out
     }
+}
+
+/// The weights of the four bilinear taps by fraction (x + 33 y, each in 1/32 pixel from 0
+/// to 32), as the `i16` lanes the RGB sampler multiplies: (left, right) three times for the
+/// top row, then for the bottom row (the products sum to 1024 per channel).
+fn bilinear_weights() -> &'static [(i16x8, i16x8)] {
+    static TABLE: std::sync::OnceLock<Vec<(i16x8, i16x8)>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = Vec::with_capacity(33 * 33);
+        for fy in 0..=32i16 {
+            for fx in 0..=32i16 {
+                let (gx, gy) = (32 - fx, 32 - fy);
+                let row = |a: i16, b: i16| i16x8::from([a, b, a, b, a, b, 0, 0]);
+                t.push((row(gx * gy, fx * gy), row(gx * fy, fx * fy)));
+            }
+        }
+        t
+    })
 }
 
 /// Bilinear interpolation of four ranges where they lie on one surface (spread within 2% +
@@ -443,6 +496,51 @@ mod tests {
             m.sample_rgb(&erp, &mut out, &Parallelism::serial());
             assert!(out.iter().all(|&b| b == 77), "{}", view.name);
         }
+    }
+
+    /// The scalar definition of the RGB sampler: the four taps weighted in 1/32 pixel.
+    fn bilinear_reference(m: &SamplingMap, erp: &[u8]) -> Vec<u8> {
+        let n = (m.width() * m.height()) as usize;
+        let mut out = vec![0u8; n * 3];
+        for k in 0..n {
+            let t = m.taps(k);
+            let f = m.frac[k] as u32;
+            let (fx, fy) = (((f & 0xff) + 4) / 8, ((f >> 8) + 4) / 8);
+            let w = [
+                (32 - fx) * (32 - fy),
+                fx * (32 - fy),
+                (32 - fx) * fy,
+                fx * fy,
+            ];
+            for ch in 0..3 {
+                let acc: u32 = (0..4).map(|i| erp[t[i] * 3 + ch] as u32 * w[i]).sum();
+                out[k * 3 + ch] = ((acc + 512) >> 10) as u8;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_simd_rgb_sampler_is_the_scalar_bilinear_everywhere() {
+        // Views across the ±180° seam and over both poles, a frame of noise (so every
+        // channel and tap matters), and chunked outputs whose last pixel ends the buffer.
+        let (w, h) = (96u32, 48u32);
+        let erp: Vec<u8> = (0..w * h * 3)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+            .collect();
+        let mut views = ViewSpec::six(23, 1.7);
+        views.push(ViewSpec::square("seam", std::f32::consts::PI, 0.3, 17, 1.2));
+        for v in &views {
+            let m = SamplingMap::new(w, h, v);
+            let mut out = vec![0u8; (m.width() * m.height() * 3) as usize];
+            m.sample_rgb(&erp, &mut out, &Parallelism::with_threads(3));
+            assert_eq!(out, bilinear_reference(&m, &erp), "{}", v.name);
+        }
+        assert!(
+            views
+                .iter()
+                .any(|v| !SamplingMap::new(w, h, v).seams.is_empty())
+        );
     }
 
     #[test]

@@ -251,11 +251,6 @@ pub fn fill_observations(
             {
                 let i = chunk * CHUNK_AGENTS + k;
                 let window = Window::of(planes, index, i);
-                if let Some(ahead) =
-                    (i + TOUCH_AHEAD < n).then(|| Window::of(planes, index, i + TOUCH_AHEAD))
-                {
-                    std::hint::black_box(ahead.touch(l));
-                }
                 match l {
                     3 => window.write::<3, 9>(i, index, agent_out, slot),
                     5 => window.write::<5, 25>(i, index, agent_out, slot),
@@ -279,9 +274,6 @@ pub fn fill_observations(
     }
     obs.slots = scratch;
 }
-
-/// How many agents ahead [`Window::touch`] reads.
-const TOUCH_AHEAD: usize = 2;
 
 /// Sorts a window's neighbour ids (distinct, usually a few) in place. Up to 16 ids are
 /// placed by rank (each id's position is the number of smaller ids), which has no
@@ -356,19 +348,6 @@ impl<'a> Window<'a> {
             }
         }
         self.list_neighbours(L, i, index, ch_agents, neighbours);
-    }
-
-    /// Reads one byte of every row of the window (its result unused), so that the rows of
-    /// an agent processed a little later are on their way into the cache while this one is
-    /// written: with many goals their planes do not fit in the cache.
-    #[inline(always)]
-    fn touch(&self, l: usize) -> u8 {
-        let w = self.planes.width;
-        let mut acc = 0u8;
-        for wr in 0..l {
-            acc ^= self.closer[self.corner + wr * w];
-        }
-        acc
     }
 
     /// Any odd side, with per-thread scratch for the static plane's window.

@@ -163,6 +163,10 @@ pub struct ObservationConfig {
     pub boundary: Boundary,
     /// Whether observations are built each tick (policies that need them turn this on).
     pub enabled: bool,
+    /// Whether the Sense stage also lists each agent's neighbours (the agents in its window,
+    /// DCC's communication candidates); off, every list is empty and the tick does not pay
+    /// for them.
+    pub neighbour_lists: bool,
 }
 
 /// Geometry of the world: the grid's size in metres and the room's height.

@@ -217,6 +217,7 @@ pub struct SimBuilder {
     policies: BTreeMap<String, Box<dyn PolicyFactory>>,
     threads: usize,
     observations: bool,
+    neighbour_lists: bool,
 }
 
 impl SimBuilder {
@@ -232,6 +233,7 @@ impl SimBuilder {
             policies: BTreeMap::new(),
             threads: 1,
             observations: false,
+            neighbour_lists: false,
         }
     }
 
@@ -318,6 +320,14 @@ impl SimBuilder {
         self
     }
 
+    /// Turns the observation builder on with each agent's neighbour list (the agents in its
+    /// window), for policies that talk to their neighbours.
+    pub fn enable_neighbour_lists(&mut self) -> &mut Self {
+        self.observations = true;
+        self.neighbour_lists = true;
+        self
+    }
+
     fn build_plugin(&mut self, plugin: Box<dyn Plugin>) -> Result<(), SimError> {
         let name = plugin.name().to_string();
         if self.built.contains(&name) {
@@ -370,6 +380,7 @@ impl SimBuilder {
             && let Some(mut c) = self.world.get_resource_mut::<ObservationConfig>()
         {
             c.enabled = true;
+            c.neighbour_lists = self.neighbour_lists;
         }
         self.schedule
             .initialize(&mut self.world)

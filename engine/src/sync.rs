@@ -23,6 +23,9 @@ pub struct GoalDistances {
     pub grid_version: u64,
     /// Table of each agent.
     pub tables: Vec<Arc<DistanceTable>>,
+    /// The goal each table was computed for (read instead of the tables, which lie all
+    /// over memory with many agents).
+    pub goals: Vec<Cell>,
 }
 
 /// Wall-clock time of the policy stages (Talk + Decide): the thesis's "network step time".
@@ -235,14 +238,17 @@ pub fn update_goal_distances(
     let n = index.len();
     let goal = &mut *goal;
     goal.tables.truncate(n);
+    goal.goals.truncate(n);
     for i in 0..n {
         let want = index.goals[i];
-        if stale_grid || i >= goal.tables.len() || goal.tables[i].goal() != want {
+        if stale_grid || i >= goal.tables.len() || goal.goals[i] != want {
             let t = cache.get_or_compute(&grid.map, grid.version, want);
             if i < goal.tables.len() {
                 goal.tables[i] = t;
+                goal.goals[i] = want;
             } else {
                 goal.tables.push(t);
+                goal.goals.push(want);
             }
         }
     }

@@ -386,7 +386,7 @@ impl Plugin for DccPlugin {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
         let seed = sim.scene().seed;
         let n = sim.instance().agents.starts.len();
-        sim.enable_observations();
+        sim.enable_neighbour_lists();
         let world = sim.world_mut();
         if world.get_resource::<CommunicationLog>().is_none() {
             world.insert_resource(CommunicationLog::default());

@@ -154,6 +154,7 @@ impl NodeGuide for DccGuide<'_> {
             self.grid_version,
             &self.index,
             self.tables,
+            true,
             &self.parallelism,
             &mut self.observations,
         );

@@ -75,6 +75,7 @@ impl Plugin for ObservationPlugin {
             fov: scene.fov,
             boundary: scene.observation_boundary,
             enabled: false,
+            neighbour_lists: false,
         };
         sim.insert_resource(config);
         sim.insert_resource(Observations::default());
@@ -107,6 +108,7 @@ pub fn build_observations(
         grid.version,
         &index,
         &distances.tables,
+        config.neighbour_lists,
         &parallelism,
         obs,
     );
@@ -125,9 +127,9 @@ struct PaddedPlanes {
     occupied: Vec<u8>,
     /// Padded indexes set in `occupied` by the last tick.
     marked: Vec<usize>,
-    closer: HashMap<Cell, Arc<Vec<u8>>>,
+    closer: HashMap<Cell, Arc<[u8]>>,
     /// Each agent's plane and the table it was made from (reused while the table is).
-    agent_closer: Vec<(Arc<DistanceTable>, Arc<Vec<u8>>)>,
+    agent_closer: Vec<(Arc<DistanceTable>, Arc<[u8]>)>,
 }
 
 impl PaddedPlanes {
@@ -174,7 +176,7 @@ impl PaddedPlanes {
     /// The goal's static plane: bit 0 the blocked plane (the boundary's value outside the
     /// map), bits 1–4 the closer moves up, down, left, right (0 outside). One plane holds
     /// five of the six channels, so a window is two row copies per row, not three.
-    fn closer_for(&mut self, map: &GridMap, table: &DistanceTable) -> Arc<Vec<u8>> {
+    fn closer_for(&mut self, map: &GridMap, table: &DistanceTable) -> Arc<[u8]> {
         let (pad, width) = (self.pad, self.width);
         let blocked = &self.blocked;
         self.closer
@@ -188,7 +190,7 @@ impl PaddedPlanes {
                         *p |= m << 1;
                     }
                 }
-                Arc::new(plane)
+                Arc::from(plane)
             })
             .clone()
     }
@@ -203,6 +205,7 @@ pub fn fill_observations(
     grid_version: u64,
     index: &AgentIndex,
     tables: &[Arc<DistanceTable>],
+    neighbour_lists: bool,
     parallelism: &Parallelism,
     obs: &mut Observations,
 ) {
@@ -250,7 +253,7 @@ pub fn fill_observations(
                 .enumerate()
             {
                 let i = chunk * CHUNK_AGENTS + k;
-                let window = Window::of(planes, index, i);
+                let window = Window::of(planes, index, i, neighbour_lists);
                 match l {
                     3 => window.write::<3, 9>(i, index, agent_out, slot),
                     5 => window.write::<5, 25>(i, index, agent_out, slot),
@@ -301,18 +304,21 @@ struct Window<'a> {
     closer: &'a [u8],
     /// Padded index of the window's top-left cell.
     corner: usize,
+    /// Whether to list the agents in the window.
+    lists: bool,
 }
 
 impl<'a> Window<'a> {
     /// Agent `i`'s window.
     #[inline]
-    fn of(planes: &'a PaddedPlanes, index: &AgentIndex, i: usize) -> Self {
+    fn of(planes: &'a PaddedPlanes, index: &AgentIndex, i: usize, lists: bool) -> Self {
         Window {
             planes,
             closer: &planes.agent_closer[i].1,
             corner: planes.padded_index(index.positions[i])
                 - planes.pad * planes.width
                 - planes.pad,
+            lists,
         }
     }
 
@@ -393,6 +399,10 @@ impl<'a> Window<'a> {
         occupied: &[u8],
         neighbours: &mut [u32],
     ) {
+        if !self.lists {
+            neighbours[0] = 0;
+            return;
+        }
         // Neighbours: look up ids only for occupied cells, eight cells (one u64) at a time.
         let mut found = 0usize;
         let r = l / 2;

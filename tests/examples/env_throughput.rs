@@ -1,6 +1,7 @@
 //! Environment throughput: agent-steps per second of the tick (grid rules + observations at
 //! l = 9, random actions, physics off) on one core, the workload of POGEMA's and the
-//! reference DCC environment's published speed figures.
+//! reference DCC environment's published speed figures; the last two cases add the
+//! neighbour lists DCC's communication reads (POGEMA has none).
 //!
 //! `cargo run --release -p panofleet-tests --example env_throughput [case]` (case: a row
 //! number to run alone). `tests/examples/pogema_env_throughput.py` measures POGEMA on the
@@ -18,9 +19,12 @@ fn scene(size: u32, density: f64, agents: usize, physics: bool) -> Scene {
     Scene::from_ron(&text, None).expect("valid scene")
 }
 
-fn measure(size: u32, density: f64, agents: usize, physics: bool, ticks: u32) -> f64 {
+fn measure(size: u32, density: f64, agents: usize, physics: bool, lists: bool, ticks: u32) -> f64 {
     let mut sim =
         panofleet::testkit::build(scene(size, density, agents, physics), 1).expect("builds");
+    sim.world_mut()
+        .resource_mut::<ObservationConfig>()
+        .neighbour_lists = lists;
     sim.run(20); // warm caches and buffers
     let t0 = Instant::now();
     let ran = sim.run(ticks);
@@ -30,15 +34,17 @@ fn measure(size: u32, density: f64, agents: usize, physics: bool, ticks: u32) ->
 
 fn main() {
     println!(
-        "| agents | map | physics | agent-steps/s | µs per agent-step | × POGEMA (11 µs) | × reference env (26–94 µs) |"
+        "| agents | map | physics | neighbour lists | agent-steps/s | µs per agent-step | × POGEMA (11 µs) | × reference env (26–94 µs) |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     let only: Option<usize> = std::env::args().nth(1).and_then(|a| a.parse().ok());
-    for (case, (agents, size, density, physics, ticks)) in [
-        (64, 40, 0.3, false, 20_000),
-        (1024, 128, 0.2, false, 2_000),
-        (64, 40, 0.3, true, 2_000),
-        (1024, 128, 0.2, true, 200),
+    for (case, (agents, size, density, physics, lists, ticks)) in [
+        (64, 40, 0.3, false, false, 20_000),
+        (1024, 128, 0.2, false, false, 2_000),
+        (64, 40, 0.3, true, false, 2_000),
+        (1024, 128, 0.2, true, false, 200),
+        (64, 40, 0.3, false, true, 20_000),
+        (1024, 128, 0.2, false, true, 2_000),
     ]
     .into_iter()
     .enumerate()
@@ -46,11 +52,12 @@ fn main() {
         if only.is_some_and(|o| o != case) {
             continue;
         }
-        let rate = measure(size, density, agents, physics, ticks);
+        let rate = measure(size, density, agents, physics, lists, ticks);
         let us = 1e6 / rate;
         println!(
-            "| {agents} | {size}×{size}, {density} | {} | {rate:.3e} | {us:.3} | {:.0}× | {:.0}–{:.0}× |",
+            "| {agents} | {size}×{size}, {density} | {} | {} | {rate:.3e} | {us:.3} | {:.0}× | {:.0}–{:.0}× |",
             if physics { "on (8 sub-steps)" } else { "off" },
+            if lists { "yes" } else { "no" },
             11.0 / us,
             26.0 / us,
             94.0 / us

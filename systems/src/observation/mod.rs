@@ -1,8 +1,9 @@
 //! Sense stage: builds every agent's l×l observation into one contiguous
-//! [agents × 6 × l × l] buffer (channels: other agents, obstacles, then the four heuristic
-//! channels up, down, left, right — 1 where that move lowers the shortest-path distance to
-//! the agent's goal; the DCC/DHC observation), and each agent's neighbour list (the agents
-//! inside its window), without per-agent allocation.
+//! [agents × 6 × l × l] byte buffer (channels: other agents, obstacles, then the four
+//! heuristic channels up, down, left, right — 1 where that move lowers the shortest-path
+//! distance to the agent's goal; the DCC/DHC observation), and, for policies that ask
+//! ([`ObservationConfig::neighbour_lists`]), each agent's neighbour list (the agents inside
+//! its window), without per-agent allocation.
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -54,7 +55,8 @@ impl Observations {
         self.data.iter().map(|&v| v as f32).collect()
     }
 
-    /// Agent `i`'s neighbours (agents in its window, ascending ids, itself excluded).
+    /// Agent `i`'s neighbours (agents in its window, ascending ids, itself excluded); empty
+    /// unless neighbour lists were asked for.
     pub fn neighbours_of(&self, i: usize) -> &[u32] {
         &self.neighbours[self.offsets[i] as usize..self.offsets[i + 1] as usize]
     }

@@ -3,7 +3,8 @@
 //! turned into latitude/longitude and then ERP pixel coordinates, sampled bilinearly with
 //! horizontal wrap and py360convert's pole padding (the row beyond a pole is the edge row
 //! turned by 180°). The coordinates are computed once per (ERP size, view) into a
-//! [`SamplingMap`] of fixed-point taps (1/256 pixel) and reused for every frame.
+//! [`SamplingMap`] of fixed-point taps (1/256 pixel for depth and grey, 1/32 pixel for the
+//! SIMD RGB sampler, as OpenCV's `remap`) and reused for every frame.
 
 use std::collections::HashMap;
 use std::sync::Arc;

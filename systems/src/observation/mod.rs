@@ -435,3 +435,73 @@ impl<'a> Window<'a> {
         neighbours[0] = found as u32;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Three agents on an open 12×12 map: 0 and 1 see each other, 2 is out of their windows.
+    fn fill(lists: bool, threads: usize) -> Observations {
+        let map = GridMap::new(12, 12);
+        let positions = vec![Cell::new(2, 2), Cell::new(4, 5), Cell::new(11, 11)];
+        let goals = vec![Cell::new(9, 9), Cell::new(0, 0), Cell::new(2, 2)];
+        let mut cell_agent = vec![AgentIndex::NONE; 144];
+        for (i, p) in positions.iter().enumerate() {
+            cell_agent[map.index(*p)] = i as u32;
+        }
+        let tables: Vec<Arc<DistanceTable>> = goals
+            .iter()
+            .map(|&g| Arc::new(DistanceTable::compute(&map, g)))
+            .collect();
+        let index = AgentIndex {
+            entities: Vec::new(),
+            positions,
+            goals,
+            cell_agent,
+        };
+        let mut obs = Observations::default();
+        let par = Parallelism::with_threads(threads);
+        fill_observations(
+            Fov::DEFAULT,
+            Boundary::Obstacle,
+            &map,
+            0,
+            &index,
+            &tables,
+            lists,
+            &par,
+            &mut obs,
+        );
+        obs
+    }
+
+    #[test]
+    fn neighbour_lists_are_listed_only_when_asked_and_change_nothing_else() {
+        let with = fill(true, 2);
+        assert_eq!(with.neighbours_of(0), &[1]);
+        assert_eq!(with.neighbours_of(1), &[0]);
+        assert!(with.neighbours_of(2).is_empty());
+        let without = fill(false, 1);
+        assert!((0..3).all(|i| without.neighbours_of(i).is_empty()));
+        assert_eq!(with.data, without.data);
+        // Bytes 0/1; agent 1 in channel 0 of agent 0's window (2 rows down, 3 right of the
+        // centre), the boundary as obstacles in channel 1, and floats on request.
+        let l = Fov::DEFAULT.side() as usize;
+        let (r, c) = (l / 2 + 2, l / 2 + 3);
+        assert_eq!(with.agent(0)[r * l + c], 1);
+        assert!(with.data.iter().all(|&v| v <= 1));
+        assert_eq!(
+            with.agent(0)[l * l],
+            1,
+            "the corner outside the map is blocked"
+        );
+        let mut floats = vec![0.0; with.agent_len()];
+        with.agent_f32(0, &mut floats);
+        assert!(
+            floats
+                .iter()
+                .zip(with.agent(0))
+                .all(|(&f, &b)| f == b as f32)
+        );
+    }
+}

@@ -50,11 +50,6 @@ impl Observations {
         }
     }
 
-    /// Every agent's observation as floats (`[agents × 6 × l × l]`).
-    pub fn to_f32(&self) -> Vec<f32> {
-        self.data.iter().map(|&v| v as f32).collect()
-    }
-
     /// Agent `i`'s neighbours (agents in its window, ascending ids, itself excluded); empty
     /// unless neighbour lists were asked for.
     pub fn neighbours_of(&self, i: usize) -> &[u32] {
@@ -118,7 +113,8 @@ pub fn build_observations(
 
 /// Byte planes of the map padded by the window radius, so every window is a plain block
 /// copy: blocked cells (the boundary's value outside), occupied cells (rewritten each tick),
-/// and each goal's closer-move bits (0 outside), cached per goal until the grid changes.
+/// and each goal's static plane (the blocked cells and the goal's closer-move bits), cached per
+/// goal until the grid changes.
 #[derive(Clone, Debug, Default)]
 struct PaddedPlanes {
     /// (grid version, radius, boundary, map width, map height) the planes were built for.
@@ -129,9 +125,10 @@ struct PaddedPlanes {
     occupied: Vec<u8>,
     /// Padded indexes set in `occupied` by the last tick.
     marked: Vec<usize>,
-    closer: HashMap<Cell, Arc<[u8]>>,
+    /// Static planes by goal.
+    static_planes: HashMap<Cell, Arc<[u8]>>,
     /// Each agent's plane and the table it was made from (reused while the table is).
-    agent_closer: Vec<(Arc<DistanceTable>, Arc<[u8]>)>,
+    agent_planes: Vec<(Arc<DistanceTable>, Arc<[u8]>)>,
 }
 
 impl PaddedPlanes {
@@ -162,8 +159,8 @@ impl PaddedPlanes {
             }
             self.occupied = vec![0; self.width * rows];
             self.marked.clear();
-            self.closer.clear();
-            self.agent_closer.clear();
+            self.static_planes.clear();
+            self.agent_planes.clear();
         }
         for k in self.marked.drain(..) {
             self.occupied[k] = 0;
@@ -178,10 +175,10 @@ impl PaddedPlanes {
     /// The goal's static plane: bit 0 the blocked plane (the boundary's value outside the
     /// map), bits 1–4 the closer moves up, down, left, right (0 outside). One plane holds
     /// five of the six channels, so a window is two row copies per row, not three.
-    fn closer_for(&mut self, map: &GridMap, table: &DistanceTable) -> Arc<[u8]> {
+    fn static_plane(&mut self, map: &GridMap, table: &DistanceTable) -> Arc<[u8]> {
         let (pad, width) = (self.pad, self.width);
         let blocked = &self.blocked;
-        self.closer
+        self.static_planes
             .entry(table.goal())
             .or_insert_with(|| {
                 let mut plane = blocked.clone();
@@ -219,19 +216,19 @@ pub fn fill_observations(
     obs.data.resize(n * per_agent, 0);
     obs.planes
         .prepare(map, grid_version, l / 2, boundary, &index.positions);
-    obs.planes.agent_closer.truncate(n);
+    obs.planes.agent_planes.truncate(n);
     for (i, t) in tables.iter().enumerate() {
         let fresh = obs
             .planes
-            .agent_closer
+            .agent_planes
             .get(i)
             .is_none_or(|(have, _)| !Arc::ptr_eq(have, t));
         if fresh {
-            let plane = obs.planes.closer_for(map, t);
-            if i < obs.planes.agent_closer.len() {
-                obs.planes.agent_closer[i] = (t.clone(), plane);
+            let plane = obs.planes.static_plane(map, t);
+            if i < obs.planes.agent_planes.len() {
+                obs.planes.agent_planes[i] = (t.clone(), plane);
             } else {
-                obs.planes.agent_closer.push((t.clone(), plane));
+                obs.planes.agent_planes.push((t.clone(), plane));
             }
         }
     }
@@ -303,7 +300,8 @@ fn sort_ids(ids: &mut [u32]) {
 /// One agent's window in the padded planes.
 struct Window<'a> {
     planes: &'a PaddedPlanes,
-    closer: &'a [u8],
+    /// The agent's static plane.
+    plane: &'a [u8],
     /// Padded index of the window's top-left cell.
     corner: usize,
     /// Whether to list the agents in the window.
@@ -316,7 +314,7 @@ impl<'a> Window<'a> {
     fn of(planes: &'a PaddedPlanes, index: &AgentIndex, i: usize, lists: bool) -> Self {
         Window {
             planes,
-            closer: &planes.agent_closer[i].1,
+            plane: &planes.agent_planes[i].1,
             corner: planes.padded_index(index.positions[i])
                 - planes.pad * planes.width
                 - planes.pad,
@@ -342,7 +340,7 @@ impl<'a> Window<'a> {
         let w = self.planes.width;
         let span = (L - 1) * w + L;
         let occupied = &self.planes.occupied[self.corner..self.corner + span];
-        let plane = &self.closer[self.corner..self.corner + span];
+        let plane = &self.plane[self.corner..self.corner + span];
         for wr in 0..L {
             let (src, dst) = (wr * w, wr * L);
             ch_agents[dst..dst + L].copy_from_slice(&occupied[src..src + L]);
@@ -379,7 +377,7 @@ impl<'a> Window<'a> {
                 let src = self.corner + wr * w;
                 let dst = wr * l;
                 ch_agents[dst..dst + l].copy_from_slice(&self.planes.occupied[src..src + l]);
-                statics[dst..dst + l].copy_from_slice(&self.closer[src..src + l]);
+                statics[dst..dst + l].copy_from_slice(&self.plane[src..src + l]);
             }
             ch_agents[ll / 2] = 0;
             for (bit, ch) in rest.chunks_exact_mut(ll).take(5).enumerate() {

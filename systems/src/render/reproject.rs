@@ -220,8 +220,12 @@ impl SamplingMap {
         };
         // Every pixel as a plain 2×2 block (a seam pixel reads the frame's first block, a
         // select rather than a branch), then seam pixels again from their taps. A frame of
-        // one row has seam pixels only.
-        let plain = if self.erp_height >= 2 { n } else { 0 };
+        // one row or one column has seam pixels only (and no 2×2 block to read).
+        let plain = if self.erp_height >= 2 && self.erp_width >= 2 {
+            n
+        } else {
+            0
+        };
         for k in 0..plain {
             let b = base[k];
             let i = if b & SEAM == 0 { b as usize * 3 } else { 0 };

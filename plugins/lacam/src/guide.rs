@@ -15,7 +15,11 @@
 //! - the Q-values become action orders as in `Dcc(shield: Pibt)` (moves into obstacles last,
 //!   sorted or sampled from the seeded stream `"lacam.guide"`), then cell rankings;
 //! - the cost: one network step per new node, so the guide has a node budget (`nodes`);
-//!   nodes past it are ranked by distance (plain LaCAM) and the search stays complete.
+//!   nodes past it are ranked by distance (plain LaCAM) and the search stays complete;
+//! - `patience: k` (off by default): each agent's progress is carried along the tree like the
+//!   GRU state (the closest it has come to its goal, and the steps since); an agent that has
+//!   not come closer for k steps is ranked by distance, as plain LaCAM ranks it, so that a
+//!   network that holds an agent in place does not lengthen the first solution by waiting.
 
 use std::sync::Arc;
 
@@ -24,11 +28,12 @@ use panofleet_dcc::architecture::HIDDEN;
 use panofleet_dcc::network::{DccBuffers, DccNetwork, StepInput};
 use panofleet_engine::prelude::*;
 use panofleet_engine::rng::{StreamRng, stream};
-use panofleet_pibt::shield::{ActionOrdering, action_cell, order_actions};
+use panofleet_pibt::shield::{ActionOrdering, action_cell, distance_ranking, order_actions};
 use panofleet_pibt::{CellRanking, GridGraph, NONE};
 use panofleet_systems::communication::CommunicationScope;
 use panofleet_systems::observation::{Observations, fill_observations};
 
+use crate::GuideSettings;
 use crate::search::NodeGuide;
 
 /// What a guide did in one search.
@@ -38,6 +43,8 @@ pub struct GuideCounts {
     pub queries: u64,
     /// Request-reply pairs the queries' decision causal units chose, summed.
     pub pairs: u64,
+    /// Agent rankings by distance because the agent ran out of patience.
+    pub impatient: u64,
 }
 
 /// The DCC network ranking new LaCAM nodes (see the module header).
@@ -51,6 +58,7 @@ pub struct DccGuide<'a> {
     tables: &'a [Arc<DistanceTable>],
     ordering: ActionOrdering,
     budget: u64,
+    patience: Option<u32>,
     rng: StreamRng,
     parallelism: Parallelism,
     observations: Observations,
@@ -59,6 +67,9 @@ pub struct DccGuide<'a> {
     last_actions: Vec<Option<Action>>,
     /// Output GRU states by guided node id (`node_slot`), agents × 256 each.
     hidden: Vec<f32>,
+    /// Per guided node (same slots as `hidden`), per agent: the closest distance to its goal
+    /// along the path to the node, and the steps since it was reached (`patience` only).
+    progress: Vec<(u32, u32)>,
     node_slot: Vec<u32>,
     zeros: Vec<f32>,
     counts: GuideCounts,
@@ -67,8 +78,8 @@ pub struct DccGuide<'a> {
 impl<'a> DccGuide<'a> {
     /// A guide for the agents whose goals are `goals` (cell indices of `graph`) on `map`
     /// (version `grid_version`, observations with `boundary` outside it), with their
-    /// distance tables; at most `budget` queries; sampling from stream `"lacam.guide"` of
-    /// `seed`.
+    /// distance tables; the weights' ordering, query budget (`nodes`) and patience from
+    /// `settings`; sampling from stream `"lacam.guide"` of `seed`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         network: &'a DccNetwork,
@@ -78,8 +89,7 @@ impl<'a> DccGuide<'a> {
         boundary: Boundary,
         goals: &[u32],
         tables: &'a [Arc<DistanceTable>],
-        ordering: ActionOrdering,
-        budget: u64,
+        settings: &GuideSettings,
         seed: u64,
     ) -> Self {
         let n = goals.len();
@@ -91,8 +101,9 @@ impl<'a> DccGuide<'a> {
             boundary,
             goals: goals.iter().map(|&g| graph.cell(g)).collect(),
             tables,
-            ordering,
-            budget,
+            ordering: settings.ordering,
+            budget: settings.nodes,
+            patience: settings.patience,
             rng: stream(seed, "lacam.guide", 0),
             parallelism: Parallelism::serial(),
             observations: Observations::default(),
@@ -105,6 +116,7 @@ impl<'a> DccGuide<'a> {
             },
             last_actions: vec![None; n],
             hidden: Vec::new(),
+            progress: Vec::new(),
             node_slot: Vec::new(),
             zeros: vec![0.0; n * HIDDEN],
             counts: GuideCounts::default(),
@@ -123,7 +135,8 @@ impl NodeGuide for DccGuide<'_> {
     }
 
     fn memory_bytes(&self) -> u64 {
-        (self.hidden.len() * std::mem::size_of::<f32>()) as u64
+        (self.hidden.len() * std::mem::size_of::<f32>()
+            + self.progress.len() * std::mem::size_of::<(u32, u32)>()) as u64
     }
 
     fn rank(
@@ -158,7 +171,11 @@ impl NodeGuide for DccGuide<'_> {
             &self.parallelism,
             &mut self.observations,
         );
-        // Recurrent state and last actions from the node this one was created from.
+        // Recurrent state, progress and last actions from the node this one was created from.
+        let parent_slot = parent
+            .and_then(|(p, _)| self.node_slot.get(p as usize).copied())
+            .filter(|&slot| slot != NONE)
+            .map(|slot| slot as usize);
         let hidden_in: &[f32] = match parent {
             Some((p, parent_config)) => {
                 for (i, a) in self.last_actions.iter_mut().enumerate() {
@@ -201,8 +218,36 @@ impl NodeGuide for DccGuide<'_> {
         }
         self.node_slot[node as usize] = (self.hidden.len() / (n * HIDDEN).max(1)) as u32;
         self.hidden.extend_from_slice(&self.buffers.hidden);
+        if self.patience.is_some() {
+            for (i, &v) in config.iter().enumerate() {
+                let d = self.tables[i].as_slice()[v as usize];
+                let (best, stall) = parent_slot.map_or((u32::MAX, 0), |s| self.progress[s * n + i]);
+                self.progress.push(if d < best || d == 0 {
+                    (d, 0)
+                } else {
+                    (best, stall + 1)
+                });
+            }
+        }
+        let slot = self.progress.len() / n.max(1);
         for (i, ranking) in out.iter_mut().enumerate() {
             let v = config[i];
+            let impatient = self.patience.is_some_and(|k| {
+                let (_, stall) = self.progress[(slot - 1) * n + i];
+                stall >= k
+            });
+            if impatient {
+                let (index, map) = (&self.index, self.map);
+                *ranking = distance_ranking(
+                    graph,
+                    v,
+                    self.tables[i].as_slice(),
+                    |u| index.cell_agent[map.index(graph.cell(u))] != AgentIndex::NONE,
+                    &mut self.rng,
+                );
+                self.counts.impatient += 1;
+                continue;
+            }
             let mut cells = [NONE; 5];
             let mut valid = [false; 5];
             for (a, c) in cells.iter_mut().enumerate() {

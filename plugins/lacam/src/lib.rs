@@ -46,6 +46,11 @@ pub struct GuideSettings {
     /// Network queries (guided search nodes) per search (default 1000); later nodes are
     /// ranked by distance, as in plain LaCAM.
     pub nodes: u64,
+    /// `patience: k` (default none, as published): along a search path, an agent off its goal
+    /// that has not come closer to it than ever before for k steps ranks its cells by
+    /// distance, as plain LaCAM does, until it does (the shield's `patience`, in the search).
+    #[serde(deserialize_with = "present")]
+    pub patience: Option<u32>,
 }
 
 impl Default for GuideSettings {
@@ -54,6 +59,7 @@ impl Default for GuideSettings {
             weights: None,
             ordering: ActionOrdering::Sorted,
             nodes: 1000,
+            patience: None,
         }
     }
 }
@@ -171,6 +177,12 @@ impl LacamSettings {
                     "write e.g. `guide: Dcc(nodes: 1000)`, or leave `guide` out".into(),
                 ));
             }
+            if guide.patience == Some(0) {
+                return Err((
+                    "guide: Dcc(patience: 0) would never let the network steer; patience must be at least 1".into(),
+                    "write e.g. `guide: Dcc(patience: 4)`, or leave `patience` out".into(),
+                ));
+            }
         }
         Ok(())
     }
@@ -274,6 +286,9 @@ pub struct LacamReport {
     pub guide_queries: u64,
     /// Request-reply pairs those queries chose (also added to the [`CommunicationLog`]).
     pub guide_pairs: u64,
+    /// Agent rankings of guided nodes made by distance because the agent ran out of
+    /// `patience` (0 without it).
+    pub guide_impatient: u64,
     /// Sum of costs of the plan followed (the best found).
     pub sum_of_costs: u64,
     /// Sum of loss (LaCAM*'s objective) of the first solution.
@@ -456,8 +471,7 @@ fn plan_if_needed(
                 st.boundary,
                 &st.goals,
                 &distances.tables,
-                g.ordering,
-                g.nodes,
+                g,
                 seed,
             );
             let outcome = solve_guided(
@@ -470,6 +484,7 @@ fn plan_if_needed(
             let counts = guide.counts();
             report.guide_queries += counts.queries;
             report.guide_pairs += counts.pairs;
+            report.guide_impatient += counts.impatient;
             outcome
         }
         _ => solve(&problem, &st.here, &st.settings.search_config(), seed),

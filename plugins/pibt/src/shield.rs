@@ -133,7 +133,9 @@ pub fn order_actions(
 
 /// PIBT's own ranking of `v`'s cells: by distance (`dist`), then cells nobody stands on
 /// (`taken`), then a seeded tie-break.
-fn distance_ranking(
+/// PIBT's ranking of `v`'s cells for an agent whose distance table is `dist`: nearer first,
+/// then cells no agent holds (`taken`), then seeded ties from `rng`.
+pub fn distance_ranking(
     graph: &GridGraph,
     v: u32,
     dist: &[u32],

@@ -159,8 +159,43 @@ fn shield_and_guide_settings_are_checked_with_the_fix() {
     assert!(m.contains("patience") && m.contains("at least 1"), "{m}");
     let m = refused(&format!("Lacam(guide: Dcc(weights: {w}, nodes: 0))"));
     assert!(m.contains("nodes"), "{m}");
+    let m = refused(&format!("Lacam(guide: Dcc(weights: {w}, patience: 0))"));
+    assert!(m.contains("patience") && m.contains("at least 1"), "{m}");
     let m = refused("Lacam(guide: Dcc(weights: \"no/such/file.safetensors\"))");
     assert!(m.contains("no/such/file.safetensors"), "{m}");
+}
+
+#[test]
+fn a_patient_guide_ranks_stalled_agents_by_distance_and_still_solves() {
+    let fov = 3;
+    let run_with = |patience: &str| {
+        let policy = format!(
+            "Lacam(refine: false, guide: Dcc(weights: {}{patience}))",
+            weights(fov)
+        );
+        let (sim, s, starts) = run(scene(fov, &policy, 24, 256), 1);
+        assert!(s.solved, "{policy}");
+        assert_eq!(s.grid_collisions, 0);
+        validate_episode(&sim, &starts, GoalRule::Required).unwrap();
+        (s, sim.resource::<LacamReport>().clone())
+    };
+    let (plain, plain_report) = run_with("");
+    assert_eq!(plain_report.guide_impatient, 0);
+    // Patience 1: every agent that does not come closer on a step is ranked by distance at
+    // the next node, so 24 agents in a crowd trigger it, and the plan changes.
+    let (patient, report) = run_with(", patience: 1");
+    assert!(report.guide_impatient > 0, "{report:?}");
+    assert!(report.guide_queries > 0);
+    assert_ne!(
+        (patient.sum_of_costs, report.nodes),
+        (plain.sum_of_costs, plain_report.nodes)
+    );
+    // Deterministic.
+    let (again, again_report) = run_with(", patience: 1");
+    assert_eq!(
+        (again.sum_of_costs, again_report.guide_impatient),
+        (patient.sum_of_costs, report.guide_impatient)
+    );
 }
 
 #[test]
@@ -184,6 +219,10 @@ fn a_guided_lacam_queries_the_network_per_node_and_solves_what_lacam_solves() {
         if policy.contains("nodes: 5") {
             assert_eq!(report.guide_queries, 5, "the budget caps the queries");
         }
+        assert_eq!(
+            report.guide_impatient, 0,
+            "no patience, no distance rankings"
+        );
         assert_eq!(
             s.comm_pairs, report.guide_pairs,
             "the queries' pairs are logged"

@@ -28,7 +28,9 @@ use panofleet_dcc::architecture::HIDDEN;
 use panofleet_dcc::network::{DccBuffers, DccNetwork, StepInput};
 use panofleet_engine::prelude::*;
 use panofleet_engine::rng::{StreamRng, stream};
-use panofleet_pibt::shield::{ActionOrdering, action_cell, distance_ranking, order_actions};
+use panofleet_pibt::shield::{
+    ActionOrdering, action_cell, distance_ranking, order_actions, patience_step,
+};
 use panofleet_pibt::{CellRanking, GridGraph, NONE};
 use panofleet_systems::communication::CommunicationScope;
 use panofleet_systems::observation::{Observations, fill_observations};
@@ -221,12 +223,8 @@ impl NodeGuide for DccGuide<'_> {
         if self.patience.is_some() {
             for (i, &v) in config.iter().enumerate() {
                 let d = self.tables[i].as_slice()[v as usize];
-                let (best, stall) = parent_slot.map_or((u32::MAX, 0), |s| self.progress[s * n + i]);
-                self.progress.push(if d < best || d == 0 {
-                    (d, 0)
-                } else {
-                    (best, stall + 1)
-                });
+                let before = parent_slot.map_or((u32::MAX, 0), |s| self.progress[s * n + i]);
+                self.progress.push(patience_step(before, d));
             }
         }
         let slot = self.progress.len() / n.max(1);

@@ -133,6 +133,18 @@ pub fn order_actions(
 
 /// PIBT's own ranking of `v`'s cells: by distance (`dist`), then cells nobody stands on
 /// (`taken`), then a seeded tie-break.
+/// One step of the `patience` rule: an agent's (closest distance to its goal so far, steps
+/// since it was reached) after a step that leaves it at distance `d`. An agent comes closer
+/// than ever before, or stands on its goal, and its count restarts; otherwise it grows. Start
+/// from `(u32::MAX, 0)`.
+pub fn patience_step((best, stall): (u32, u32), d: u32) -> (u32, u32) {
+    if d < best || d == 0 {
+        (d, 0)
+    } else {
+        (best, stall + 1)
+    }
+}
+
 /// PIBT's ranking of `v`'s cells for an agent whose distance table is `dist`: nearer first,
 /// then cells no agent holds (`taken`), then seeded ties from `rng`.
 pub fn distance_ranking(
@@ -354,11 +366,11 @@ impl CollisionShield {
             let dist = tables[i].as_slice();
             let d = dist[v as usize];
             let (goal, best, stall) = &mut self.progress[i];
-            if *goal != self.goals[i] || d < *best || d == 0 {
-                (*goal, *best, *stall) = (self.goals[i], d, 0);
-            } else {
-                *stall += 1;
+            if *goal != self.goals[i] {
+                (*best, *stall) = (u32::MAX, 0);
             }
+            *goal = self.goals[i];
+            (*best, *stall) = patience_step((*best, *stall), d);
             if self.config.patience.is_some_and(|k| *stall >= k) {
                 self.rankings.push(distance_ranking(
                     graph,

@@ -49,6 +49,9 @@ struct Metric {
     axis: &'static str,
     value: fn(&GroupSummary) -> Option<f64>,
     unit_interval: bool,
+    /// The y axis starts just below the smallest value instead of at 0 (rates near 1, and
+    /// SoC / LB, which is at least 1).
+    zoom: bool,
 }
 
 const METRICS: &[Metric] = &[
@@ -58,6 +61,7 @@ const METRICS: &[Metric] = &[
         axis: "fraction of agents on their goals",
         value: |r| Some(r.success_rate),
         unit_interval: true,
+        zoom: true,
     },
     Metric {
         file: "solved_rate",
@@ -65,6 +69,7 @@ const METRICS: &[Metric] = &[
         axis: "fraction of episodes with every agent home",
         value: |r| Some(r.solved_rate),
         unit_interval: true,
+        zoom: true,
     },
     Metric {
         file: "average_steps",
@@ -72,6 +77,7 @@ const METRICS: &[Metric] = &[
         axis: "steps per episode",
         value: |r| Some(r.mean_steps),
         unit_interval: false,
+        zoom: false,
     },
     Metric {
         file: "communications",
@@ -79,6 +85,7 @@ const METRICS: &[Metric] = &[
         axis: "request-reply pairs per episode",
         value: |r| Some(r.mean_comm_pairs),
         unit_interval: false,
+        zoom: false,
     },
     Metric {
         file: "step_time",
@@ -86,6 +93,7 @@ const METRICS: &[Metric] = &[
         axis: "µs per tick",
         value: |r| Some(r.mean_step_time_us),
         unit_interval: false,
+        zoom: false,
     },
     Metric {
         file: "normalized_success_rate",
@@ -93,6 +101,7 @@ const METRICS: &[Metric] = &[
         axis: "r'",
         value: |r| Some(r.normalized_success_rate),
         unit_interval: true,
+        zoom: false,
     },
     Metric {
         file: "soc_ratio",
@@ -100,6 +109,7 @@ const METRICS: &[Metric] = &[
         axis: "SoC / LB",
         value: |r| r.soc_ratio,
         unit_interval: false,
+        zoom: true,
     },
 ];
 
@@ -158,6 +168,7 @@ struct Figure {
     policies: Vec<(String, bool)>,
     panels: Vec<Panel>,
     unit_interval: bool,
+    zoom: bool,
 }
 
 impl Figure {
@@ -176,13 +187,33 @@ impl Figure {
         (n.div_ceil(columns), columns)
     }
 
-    /// The largest value of any line, for a y range shared by the panels.
-    fn max_value(&self) -> f64 {
-        self.panels
+    /// The y range the panels share: from 0 (or, zoomed, from a multiple of 0.05 just below
+    /// the smallest value) to a margin above the largest.
+    fn y_range(&self) -> (f64, f64) {
+        let (lo, hi) = self
+            .panels
             .iter()
             .flat_map(|p| &p.lines)
             .flat_map(|l| l.points.iter().map(|(_, v)| *v))
-            .fold(0.0f64, f64::max)
+            .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+        if !lo.is_finite() {
+            return (0.0, 1.0);
+        }
+        if self.zoom {
+            let span = (hi - lo).max(0.02);
+            let lower = (((lo - 0.1 * span) * 20.0).floor() / 20.0).max(0.0);
+            return (lower, hi + 0.1 * (hi - lower).max(0.02));
+        }
+        let upper = if self.unit_interval {
+            1.05f64.max(hi * 1.05)
+        } else if hi > 0.0 {
+            hi * 1.1
+        } else {
+            1.0
+        };
+        (0.0, upper)
     }
 }
 
@@ -273,7 +304,7 @@ fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     f: &Figure,
     panel: &Panel,
-    y_max: f64,
+    (y_min, y_max): (f64, f64),
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let k = f.categories.len() as f64;
     let mut chart = ChartBuilder::on(area)
@@ -281,7 +312,7 @@ fn draw_panel<DB: DrawingBackend>(
         .margin(14)
         .x_label_area_size(50)
         .y_label_area_size(76)
-        .build_cartesian_2d(-0.5..k - 0.5, 0.0..y_max)?;
+        .build_cartesian_2d(-0.5..k - 0.5, y_min..y_max)?;
     let label = |x: &f64| {
         let i = x.round();
         if (x - i).abs() < 1e-6 && i >= 0.0 {
@@ -389,19 +420,12 @@ where
     title
         .draw(&Text::new(f.title.clone(), (14, 10), (FONT, 22)))
         .map_err(e)?;
-    let max = f.max_value();
-    let y_max = if f.unit_interval {
-        1.05f64.max(max * 1.05)
-    } else if max > 0.0 {
-        max * 1.1
-    } else {
-        1.0
-    };
+    let y_range = f.y_range();
     let (rows, columns) = f.grid();
     // Panels keep their size: the grid is cut from the top left, the rest stays white.
     let (grid, _) = grid.split_vertically(PANEL_HEIGHT * rows as u32);
     for (panel, area) in f.panels.iter().zip(grid.split_evenly((rows, columns))) {
-        draw_panel(&area, f, panel, y_max).map_err(e)?;
+        draw_panel(&area, f, panel, y_range).map_err(e)?;
     }
     draw_legend(&legend, f).map_err(e)?;
     root.present().map_err(e)?;
@@ -569,6 +593,7 @@ fn figure(m: &Metric, rows: &[GroupSummary], axis: Axis) -> Option<Figure> {
             .collect(),
         panels,
         unit_interval: m.unit_interval,
+        zoom: m.zoom,
     })
 }
 
@@ -670,7 +695,17 @@ mod tests {
         assert_eq!(shield_32.points, [(0, 0.9), (1, 0.9)]);
         // The legend: a row per agent count and per policy, not per pair.
         assert_eq!(f.legend_labels().count(), 5);
-        assert_eq!((f.grid(), f.max_value()), ((1, 2), 1.0));
+        assert_eq!(f.grid(), (1, 2));
+        // Success is zoomed: from 0.45 (just below the smallest value, 0.5) to above 1.
+        let (lo, hi) = f.y_range();
+        assert!(
+            (lo - 0.45).abs() < 1e-9 && hi > 1.0 && hi < 1.1,
+            "{lo} {hi}"
+        );
+        // Steps start at 0.
+        let steps = figure(&METRICS[2], &rows, Axis::Fov).unwrap();
+        let (lo, hi) = steps.y_range();
+        assert!(lo == 0.0 && (hi - 110.0).abs() < 1e-9, "{lo} {hi}");
     }
 
     #[test]

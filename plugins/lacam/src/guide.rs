@@ -179,18 +179,15 @@ impl NodeGuide for DccGuide<'_> {
             .filter(|&slot| slot != NONE)
             .map(|slot| slot as usize);
         let hidden_in: &[f32] = match parent {
-            Some((p, parent_config)) => {
+            Some((_, parent_config)) => {
                 for (i, a) in self.last_actions.iter_mut().enumerate() {
                     *a = graph
                         .cell(parent_config[i])
                         .action_to(graph.cell(config[i]));
                 }
-                match self.node_slot.get(p as usize) {
-                    Some(&slot) if slot != NONE => {
-                        let s = slot as usize * n * HIDDEN;
-                        &self.hidden[s..s + n * HIDDEN]
-                    }
-                    _ => &self.zeros,
+                match parent_slot {
+                    Some(slot) => &self.hidden[slot * n * HIDDEN..(slot + 1) * n * HIDDEN],
+                    None => &self.zeros,
                 }
             }
             None => {
@@ -218,7 +215,9 @@ impl NodeGuide for DccGuide<'_> {
         if self.node_slot.len() <= node as usize {
             self.node_slot.resize(node as usize + 1, NONE);
         }
-        self.node_slot[node as usize] = (self.hidden.len() / (n * HIDDEN).max(1)) as u32;
+        // This node's slot in `hidden` (and `progress`).
+        let here = self.hidden.len() / (n * HIDDEN).max(1);
+        self.node_slot[node as usize] = here as u32;
         self.hidden.extend_from_slice(&self.buffers.hidden);
         if self.patience.is_some() {
             for (i, &v) in config.iter().enumerate() {
@@ -227,13 +226,11 @@ impl NodeGuide for DccGuide<'_> {
                 self.progress.push(patience_step(before, d));
             }
         }
-        let slot = self.progress.len() / n.max(1);
         for (i, ranking) in out.iter_mut().enumerate() {
             let v = config[i];
-            let impatient = self.patience.is_some_and(|k| {
-                let (_, stall) = self.progress[(slot - 1) * n + i];
-                stall >= k
-            });
+            let impatient = self
+                .patience
+                .is_some_and(|k| self.progress[here * n + i].1 >= k);
             if impatient {
                 let (index, map) = (&self.index, self.map);
                 *ranking = distance_ranking(

@@ -9,9 +9,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use panofleet_engine::io::{Input, check_output_file};
 use panofleet_engine::resources::Parallelism;
-use panofleet_reconstruction::{
-    DepthModel, FuseOptions, MeshOptions, SensorPreset, TsdfConfig, extract_mesh, fuse_sequence,
-};
+use panofleet_reconstruction::{FuseOptions, MeshOptions, TsdfConfig, extract_mesh, fuse_sequence};
 use panofleet_render::SemanticLabel;
 
 use super::CliError;
@@ -92,10 +90,7 @@ pub fn run(args: FuseArgs, out: &mut dyn Write) -> Result<(), CliError> {
             truncation_voxels: args.truncation,
             max_weight: None,
         },
-        depth: match args.depth {
-            DepthArg::GroundTruth => DepthModel::GroundTruth,
-            DepthArg::KinectV1 => DepthModel::Sensor(SensorPreset::KinectV1),
-        },
+        depth: args.depth.model(),
         seed: args.seed,
         ignore_labels: ignore,
         stride: args.stride,

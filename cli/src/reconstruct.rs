@@ -11,6 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use panofleet_engine::scene::PluginSection;
 use panofleet_mapping::reconstruct::{ReconstructOptions, reconstruct};
 use panofleet_mapping::spec::{FusedImages, mapping_spec};
+use panofleet_reconstruction::stereo::StereoSettings;
 use panofleet_reconstruction::{DepthModel, SensorPreset, TsdfConfig};
 
 use super::CliError;
@@ -24,6 +25,21 @@ pub enum DepthArg {
     GroundTruth,
     /// Kinect v1 noise (Nguyen et al. 2012).
     KinectV1,
+    /// Depth from colour alone: multi-view stereo with the default settings (the sphere sweep
+    /// on ERP frames, the plane sweep on pinhole frames); a scene's `mapping.depth:
+    /// Stereo(...)` sets them.
+    Stereo,
+}
+
+impl DepthArg {
+    /// The depth source this argument names.
+    pub fn model(self) -> DepthModel {
+        match self {
+            DepthArg::GroundTruth => DepthModel::GroundTruth,
+            DepthArg::KinectV1 => DepthModel::Sensor(SensorPreset::KinectV1),
+            DepthArg::Stereo => DepthModel::Stereo(StereoSettings::default()),
+        }
+    }
 }
 
 /// Which images of a 360° camera are fused, on the command line.
@@ -105,10 +121,10 @@ pub fn run(args: ReconstructArgs, out: &mut dyn Write) -> Result<(), CliError> {
         mapping.voxel = v;
     }
     if let Some(d) = args.depth {
-        mapping.depth = match d {
-            DepthArg::GroundTruth => DepthModel::GroundTruth,
-            DepthArg::KinectV1 => DepthModel::Sensor(SensorPreset::KinectV1),
-        };
+        // A scene that already chose stereo keeps its settings under `--depth stereo`.
+        if !(d == DepthArg::Stereo && matches!(mapping.depth, DepthModel::Stereo(_))) {
+            mapping.depth = d.model();
+        }
     }
     if let Some(v) = args.views {
         mapping.views = match v {

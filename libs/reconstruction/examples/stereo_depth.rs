@@ -1,10 +1,10 @@
 //! Depth from colour on a captured ERP sequence, measured against the renderer's depth:
-//! each frame goes through the sphere sweep ([`panofleet_reconstruction::stereo`]) in order,
+//! each frame goes through multi-view stereo ([`panofleet_reconstruction::stereo`]) in order,
 //! reading only its colour and pose; the depth the capture stored is used to score it.
 //!
 //! ```sh
 //! panofleet capture scenes/capture-room.ron --out out/capture-room
-//! cargo run --release -p panofleet-reconstruction --example stereo_depth -- out/capture-room/theta/erp [--threads 2] [--downsample 2] [--hypotheses 64] [--window 3] [--neighbours 2] [--min-score-percent 70]
+//! cargo run --release -p panofleet-reconstruction --example stereo_depth -- out/capture-room/theta/erp [--threads 2] [--downsample 2] [--hypotheses 64] [--window 3] [--neighbours 2] [--small-percent 5] [--large-percent 60] [--uniqueness-percent 5] [--consistent 1] [--baseline-cm 25] [--stride 1]
 //! ```
 //!
 //! Prints per frame the share of pixels given a depth, AbsRel and δ < 1.25 on those pixels
@@ -16,14 +16,16 @@ use std::time::Instant;
 
 use panofleet_engine::resources::Parallelism;
 use panofleet_reconstruction::capture::{ReadOptions, Sequence};
-use panofleet_reconstruction::stereo::{SphereSweep, SphereSweepSettings};
+use panofleet_reconstruction::stereo::{StereoDepth, StereoSettings};
 use panofleet_reconstruction::{DepthEstimator, FrameKey, PosedImage};
 
 fn main() {
     let mut args = std::env::args().skip(1);
     let mut folder = None;
     let mut threads = 2;
-    let mut settings = SphereSweepSettings::default();
+    let mut stride = 1;
+    let mut counted = 0usize;
+    let mut settings = StereoSettings::default();
     while let Some(a) = args.next() {
         let mut value = |name: &str| {
             args.next()
@@ -36,21 +38,30 @@ fn main() {
             "--hypotheses" => settings.hypotheses = value("--hypotheses"),
             "--window" => settings.window = value("--window"),
             "--neighbours" => settings.neighbours = value("--neighbours"),
-            "--min-score-percent" => {
-                settings.min_score = value("--min-score-percent") as f32 / 100.0
+            "--small-percent" => {
+                settings.smoothness_small = value("--small-percent") as f32 / 100.0
             }
+            "--large-percent" => {
+                settings.smoothness_large = value("--large-percent") as f32 / 100.0
+            }
+            "--uniqueness-percent" => {
+                settings.uniqueness = value("--uniqueness-percent") as f32 / 100.0
+            }
+            "--consistent" => settings.consistent_partners = value("--consistent"),
+            "--baseline-cm" => settings.baseline = value("--baseline-cm") as f32 / 100.0,
+            "--stride" => stride = value("--stride") as usize,
             other => folder = Some(PathBuf::from(other)),
         }
     }
     let folder = folder.expect("give an ERP sequence folder (a capture's theta/erp)");
     let seq = Sequence::open(&folder, ReadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
-    let mut sweep = SphereSweep::new(settings).unwrap_or_else(|e| panic!("{e}"));
+    let mut sweep = StereoDepth::new(settings).unwrap_or_else(|e| panic!("{e}"));
     let par = Parallelism::with_threads(threads);
     println!("| frame | kept | AbsRel | δ<1.25 | sweep (s) |");
     println!("|---:|---:|---:|---:|---:|");
     let (mut kept_all, mut valid_all, mut rel_sum, mut good, mut seconds) =
         (0usize, 0usize, 0f64, 0usize, 0f64);
-    for i in 0..seq.len() {
+    for i in (0..seq.len()).step_by(stride) {
         let frame = seq.read_frame(i).unwrap_or_else(|e| panic!("{e}"));
         let image = PosedImage::of_frame(&frame);
         let t0 = Instant::now();
@@ -64,7 +75,8 @@ fn main() {
                 &par,
             )
             .unwrap_or_else(|e| panic!("{e}"))
-            .expect("the sweep gives a depth image");
+            .expect("the sweep gives a depth image")
+            .depth;
         let dt = t0.elapsed().as_secs_f64();
         let (mut kept, mut valid, mut rel, mut within) = (0usize, 0usize, 0f64, 0usize);
         for (d, t) in depth.iter().zip(&frame.depth) {
@@ -79,6 +91,7 @@ fn main() {
             }
         }
         if i > 0 {
+            counted += 1;
             (kept_all, valid_all, rel_sum, good, seconds) = (
                 kept_all + kept,
                 valid_all + valid,
@@ -95,12 +108,12 @@ fn main() {
         );
     }
     println!(
-        "\nframes 1–{}: kept {:.1}% of the pixels with a true depth, AbsRel {:.4}, δ<1.25 {:.1}%, {:.2} s a frame ({} threads)",
-        seq.len().saturating_sub(1),
+        "\n{} frames after the first: kept {:.1}% of the pixels with a true depth, AbsRel {:.4}, δ<1.25 {:.1}%, {:.2} s a frame ({} threads)",
+        counted,
         100.0 * kept_all as f64 / valid_all.max(1) as f64,
         rel_sum / kept_all.max(1) as f64,
         100.0 * good as f64 / kept_all.max(1) as f64,
-        seconds / seq.len().saturating_sub(1).max(1) as f64,
+        seconds / counted.max(1) as f64,
         threads
     );
 }

@@ -253,7 +253,8 @@ fn fuse_all(
                 integration,
                 ignore_labels: ignore.to_vec(),
                 ..FusionSettings::default()
-            });
+            })
+            .expect("the default depth source needs no settings");
             for (i, f) in frames.iter().enumerate() {
                 let key = FrameKey {
                     stream: 0,

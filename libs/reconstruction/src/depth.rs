@@ -1,6 +1,7 @@
 //! Depth sources: the renderer's exact depth (`GroundTruth`), a depth sensor's published
-//! noise model (`Sensor`), and the hook where image-only depth (multi-view stereo, a
-//! monocular network) plugs in ([`DepthEstimator`]).
+//! noise model (`Sensor`), depth from colour by multi-view stereo (`Stereo`,
+//! [`crate::stereo`]), and the hook where any other image-only estimator (a monocular
+//! network, say) plugs in ([`DepthEstimator`]).
 //!
 //! The Kinect v1 preset follows Nguyen, Izadi & Lovell (2012, "Modeling Kinect Sensor Noise
 //! for Improved 3D Reconstruction and Tracking"): the axial σ_z(z, θ) is
@@ -20,6 +21,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::frame::{FrameKey, PosedImage, Projection, noise_seed};
+use crate::stereo::{StereoDepth, StereoSettings};
 use panofleet_engine::rng::NormalStream;
 
 /// Errors of depth estimation.
@@ -43,10 +45,22 @@ pub enum DepthError {
     },
 }
 
-/// Anything that turns a posed image into a depth image (metres, the projection's depth
-/// kind, 0 = none): the noise models here, and image-only estimators that read only the
-/// colour (a multi-view estimator may keep earlier frames: `&mut self`). The fusion front
-/// door ([`crate::fusion::FrameFusion`]) calls it once per image.
+/// A depth image an estimator made (metres, the projection's depth kind, 0 = none) and,
+/// optionally, each pixel's confidence: fusion weights the pixel's observation by it
+/// (0 = not fused, 1 = as a measured depth).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EstimatedDepth {
+    /// Depth per pixel.
+    pub depth: Vec<f32>,
+    /// Weight per pixel, if the estimator gives one.
+    pub weight: Option<Vec<f32>>,
+}
+
+/// Anything that turns a posed image into a depth image: the noise models here, and
+/// image-only estimators that read only the colour and the pose ([`crate::stereo`]; a
+/// multi-view estimator keeps earlier frames: `&mut self`). The fusion front door
+/// ([`crate::fusion::FrameFusion`]) calls it once per image, with the pose the pose source
+/// gave it.
 pub trait DepthEstimator: Send + Sync {
     /// A short name for messages.
     fn name(&self) -> &str;
@@ -58,7 +72,7 @@ pub trait DepthEstimator: Send + Sync {
         image: &PosedImage<'_>,
         key: FrameKey,
         parallelism: &Parallelism,
-    ) -> Result<Option<Vec<f32>>, DepthError>;
+    ) -> Result<Option<EstimatedDepth>, DepthError>;
 }
 
 /// A depth sensor with a published noise model.
@@ -100,11 +114,46 @@ pub enum DepthModel {
     GroundTruth,
     /// The depth with a sensor's noise model applied.
     Sensor(SensorPreset),
+    /// Depth from colour alone: multi-view stereo over each stream's recent frames
+    /// ([`crate::stereo`]); the image's own depth is never read.
+    Stereo(StereoSettings),
 }
 
-/// A [`DepthModel`] with its seed, usable as a [`DepthEstimator`].
+impl DepthModel {
+    /// A short name for messages and tables.
+    pub fn name(&self) -> &'static str {
+        match self {
+            DepthModel::GroundTruth => "ground truth",
+            DepthModel::Sensor(SensorPreset::KinectV1) => "Kinect v1",
+            DepthModel::Stereo(_) => "stereo",
+        }
+    }
+
+    /// Checks the model's settings; the error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        match self {
+            DepthModel::Stereo(s) => s.validate(),
+            _ => Ok(()),
+        }
+    }
+
+    /// The estimator of this model, its noise seeded from `seed` (checked settings).
+    pub fn estimator(&self, seed: u64) -> Result<Box<dyn DepthEstimator>, String> {
+        Ok(match *self {
+            DepthModel::Stereo(s) => Box::new(StereoDepth::new(s)?),
+            model => Box::new(SeededDepth { model, seed }),
+        })
+    }
+
+    /// Whether the model reads the image's own depth (stereo reads only colour and poses).
+    pub fn reads_depth(&self) -> bool {
+        !matches!(self, DepthModel::Stereo(_))
+    }
+}
+
+/// A noise [`DepthModel`] with its seed, usable as a [`DepthEstimator`].
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SeededDepth {
+pub(crate) struct SeededDepth {
     /// The model.
     pub model: DepthModel,
     /// Seed of the noise streams.
@@ -113,10 +162,7 @@ pub struct SeededDepth {
 
 impl DepthEstimator for SeededDepth {
     fn name(&self) -> &str {
-        match self.model {
-            DepthModel::GroundTruth => "ground truth",
-            DepthModel::Sensor(SensorPreset::KinectV1) => "Kinect v1",
-        }
+        self.model.name()
     }
 
     fn estimate(
@@ -124,16 +170,26 @@ impl DepthEstimator for SeededDepth {
         image: &PosedImage<'_>,
         key: FrameKey,
         parallelism: &Parallelism,
-    ) -> Result<Option<Vec<f32>>, DepthError> {
+    ) -> Result<Option<EstimatedDepth>, DepthError> {
         Ok(match self.model {
             DepthModel::GroundTruth => None,
-            DepthModel::Sensor(p) => Some(p.model().apply(
-                &image.projection,
-                image.depth,
-                noise_seed(self.seed, key.stream),
-                key.image,
-                parallelism,
-            )),
+            DepthModel::Sensor(p) => Some(EstimatedDepth {
+                depth: p.model().apply(
+                    &image.projection,
+                    image.depth,
+                    noise_seed(self.seed, key.stream),
+                    key.image,
+                    parallelism,
+                ),
+                weight: None,
+            }),
+            DepthModel::Stereo(_) => {
+                return Err(DepthError::Estimator {
+                    source_name: "stereo".into(),
+                    message: "stereo depth is made by `DepthModel::estimator`, not a seeded model"
+                        .into(),
+                });
+            }
         })
     }
 }

@@ -255,6 +255,9 @@ pub struct DepthFrame<'a> {
     pub colour: Option<&'a [u8]>,
     /// Per pixel: `false` = ignore this pixel (e.g. the camera operator's label).
     pub mask: Option<&'a [bool]>,
+    /// Per pixel: the weight of its observation (a depth estimator's confidence; `None` = 1
+    /// everywhere, 0 = not fused).
+    pub weight: Option<&'a [f32]>,
 }
 
 impl DepthFrame<'_> {
@@ -283,6 +286,9 @@ impl DepthFrame<'_> {
         if let Some(m) = self.mask {
             check("mask", m.len(), n)?;
         }
+        if let Some(w) = self.weight {
+            check("weight", w.len(), n)?;
+        }
         validate_pose(&self.pose)
     }
 
@@ -295,6 +301,11 @@ impl DepthFrame<'_> {
         }
         if let Some(m) = self.mask
             && !m[i]
+        {
+            return None;
+        }
+        if let Some(w) = self.weight
+            && !(w[i] > 0.0)
         {
             return None;
         }
@@ -348,6 +359,7 @@ impl Frame {
             depth: &self.depth,
             colour: self.colour.as_deref(),
             mask,
+            weight: None,
         }
     }
 }

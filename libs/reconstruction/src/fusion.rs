@@ -19,7 +19,7 @@ use std::time::Instant;
 use panofleet_engine::resources::Parallelism;
 use panofleet_render::CameraPose;
 
-use crate::depth::{DepthError, DepthEstimator, DepthModel, SeededDepth};
+use crate::depth::{DepthError, DepthEstimator, DepthModel};
 use crate::frame::{DepthFrame, FrameError, FrameKey, PosedImage};
 use crate::integrate::{IntegrationOptions, IntegrationStats, integrate};
 use crate::pose_drift::{PoseDrift, PoseSource};
@@ -50,6 +50,9 @@ pub enum FusionError {
     /// The image does not fit its projection or its pose is not rigid.
     #[error(transparent)]
     Frame(#[from] FrameError),
+    /// The settings are not valid (the message names the field).
+    #[error("{0}")]
+    Settings(String),
 }
 
 /// What fusing one image did.
@@ -74,13 +77,13 @@ pub struct FrameFusion {
 }
 
 impl FrameFusion {
-    /// A fusion whose depth source is `settings.depth`.
-    pub fn new(settings: FusionSettings) -> Self {
-        let depth = Box::new(SeededDepth {
-            model: settings.depth,
-            seed: settings.seed,
-        });
-        Self::with_depth_source(settings, depth)
+    /// A fusion whose depth source is `settings.depth` (its settings checked).
+    pub fn new(settings: FusionSettings) -> Result<Self, FusionError> {
+        let depth = settings
+            .depth
+            .estimator(settings.seed)
+            .map_err(FusionError::Settings)?;
+        Ok(Self::with_depth_source(settings, depth))
     }
 
     /// A fusion with another depth source (`settings.depth` is then only descriptive).
@@ -107,7 +110,6 @@ impl FrameFusion {
         parallelism: &Parallelism,
     ) -> Result<FusedImage, FusionError> {
         let t0 = Instant::now();
-        let estimated = self.depth.estimate(image, key, parallelism)?;
         let pose = match self.settings.poses {
             PoseSource::GroundTruth => image.pose,
             PoseSource::Drift(model) => self
@@ -116,6 +118,10 @@ impl FrameFusion {
                 .or_insert_with(|| PoseDrift::new(model, self.settings.seed, key.stream))
                 .next_pose(&image.pose),
         };
+        // The depth source sees the image at the pose the map will use (an estimator that
+        // matches frames must triangulate with the poses it is fused at).
+        let posed = PosedImage { pose, ..*image };
+        let estimated = self.depth.estimate(&posed, key, parallelism)?;
         let ignore = &self.settings.ignore_labels;
         let mask: Option<Vec<bool>> = match image.labels {
             Some(labels) if !ignore.is_empty() => {
@@ -124,12 +130,17 @@ impl FrameFusion {
             _ => None,
         };
         let t1 = Instant::now();
+        let (depth, weight) = match &estimated {
+            Some(e) => (e.depth.as_slice(), e.weight.as_deref()),
+            None => (image.depth, None),
+        };
         let frame = DepthFrame {
             projection: image.projection,
             pose,
-            depth: estimated.as_deref().unwrap_or(image.depth),
+            depth,
             colour: image.colour,
             mask: mask.as_deref(),
+            weight,
         };
         let stats = integrate(volume, &frame, &self.settings.integration, parallelism)?;
         let t2 = Instant::now();
@@ -178,7 +189,7 @@ mod tests {
             ..TsdfConfig::default()
         })
         .unwrap();
-        let mut fusion = FrameFusion::new(settings);
+        let mut fusion = FrameFusion::new(settings).unwrap();
         let mut poses = Vec::new();
         for (i, &key) in keys.iter().enumerate() {
             let image = PosedImage {

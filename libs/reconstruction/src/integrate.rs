@@ -220,6 +220,17 @@ fn usable_pixels(
             } else {
                 0.0
             };
+            o.weight = 1.0;
+        }
+        if let Some(weight) = frame.weight {
+            for (o, &w) in chunk.iter_mut().zip(&weight[base..base + src.len()]) {
+                // A pixel without weight is no observation (NaN fails the comparison).
+                if w > 0.0 && w.is_finite() {
+                    o.weight = w;
+                } else {
+                    o.depth = 0.0;
+                }
+            }
         }
         if let Some(mask) = frame.mask {
             for (o, &m) in chunk.iter_mut().zip(&mask[base..base + src.len()]) {
@@ -443,6 +454,8 @@ fn block_may_be_seen(
 #[derive(Clone, Copy, Debug, Default)]
 struct Pixel {
     depth: f32,
+    /// The observation's weight (1 unless the frame gives one).
+    weight: f32,
     colour: [u8; 3],
 }
 
@@ -483,6 +496,7 @@ fn fuse_voxel(
             }
         }
     };
+    let weight = weight * ctx.pixels[pixel].weight;
     if !(weight > 0.0) {
         return;
     }
@@ -754,6 +768,7 @@ mod tests {
             depth: &depth,
             colour: None,
             mask: None,
+            weight: None,
         };
         let stats = integrate(
             &mut v,
@@ -803,6 +818,7 @@ mod tests {
             depth: &depth,
             colour: None,
             mask: Some(&mask),
+            weight: None,
         };
         let s = integrate(
             &mut v,
@@ -814,6 +830,7 @@ mod tests {
         assert_eq!((s.valid_pixels, v.block_count()), (0, 0));
         let frame = DepthFrame {
             mask: None,
+            weight: None,
             ..frame
         };
         let opts = IntegrationOptions {
@@ -857,6 +874,7 @@ mod tests {
                 depth,
                 colour: None,
                 mask: None,
+                weight: None,
             };
             integrate(&mut v, &frame, &opts, &Parallelism::with_threads(2)).unwrap();
         }
@@ -891,6 +909,7 @@ mod tests {
                 depth,
                 colour: None,
                 mask: None,
+                weight: None,
             };
             let s = integrate(&mut v, &frame, &opts, &Parallelism::serial()).unwrap();
             if i > 0 {
@@ -908,6 +927,7 @@ mod tests {
                 depth,
                 colour: None,
                 mask: None,
+                weight: None,
             };
             integrate(
                 &mut g,

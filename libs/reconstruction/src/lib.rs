@@ -41,7 +41,7 @@ pub mod volume;
 mod scene_tests;
 
 pub use capture::{DatasetError, Sequence, find_sequences};
-pub use depth::{DepthEstimator, DepthModel, SensorNoise, SensorPreset};
+pub use depth::{DepthEstimator, DepthModel, EstimatedDepth, SensorNoise, SensorPreset};
 pub use evaluation::{EvalOptions, EvalReport, Sampling, VisibilityCuller, evaluate_meshes};
 pub use frame::{DepthFrame, Frame, FrameError, FrameKey, PosedImage, Projection};
 pub use fusion::{FrameFusion, FusedImage, FusionError, FusionSettings};

@@ -98,13 +98,23 @@ pub fn fuse_into(
         .step_by(options.stride.max(1))
         .take(options.max_frames.unwrap_or(usize::MAX))
         .collect();
-    let mut fusion = FrameFusion::new(options.fusion_settings());
+    if options.depth.reads_depth() && !sequence.has_depth() {
+        return Err(DatasetError::Settings(format!(
+            "{}: the sequence has colour but no depth/, and the depth source `{}` reads depth; fuse it with depth from colour (`--depth stereo`, or `depth: Stereo()`)",
+            sequence.root.display(),
+            options.depth.name()
+        )));
+    }
+    let mut fusion = FrameFusion::new(options.fusion_settings()).map_err(|e| match e {
+        FusionError::Settings(message) => DatasetError::Settings(message),
+        other => DatasetError::Settings(other.to_string()),
+    })?;
     let mut report = FuseReport::default();
     for (done, &i) in picked.iter().enumerate() {
         let t0 = Instant::now();
         let frame = sequence.read_frame(i)?;
         let t1 = Instant::now();
-        let path = &sequence.frames[i].depth;
+        let path = sequence.frames[i].main_file().to_path_buf();
         let key = FrameKey {
             stream: sequence_id,
             image: i as u64,
@@ -120,6 +130,7 @@ pub fn fuse_into(
                     path: path.clone(),
                     source,
                 },
+                FusionError::Settings(message) => DatasetError::Settings(message),
             })?;
         report.read_seconds += (t1 - t0).as_secs_f64();
         report.depth_seconds += fused.source_seconds;

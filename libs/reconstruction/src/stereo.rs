@@ -1,108 +1,183 @@
-//! Depth from colour on equirectangular frames: sphere-sweep stereo (Meuleman et al., CVPR
-//! 2021, "Real-time sphere sweeping stereo from multiview fisheye images"; the spherical form
-//! of plane sweeping, Häne et al. 2014). The reference frame's rays are swept through
-//! `hypotheses` ranges spaced evenly in inverse range; at each range every neighbour frame is
-//! sampled where the point would appear in it, and the reference and the warped neighbour
-//! are compared by zero-mean normalised cross-correlation (ZNCC) over a window on the sphere
-//! (columns wrap round, rows stop at the poles). The best range per pixel is refined between
-//! its two neighbouring hypotheses by a parabola, and kept only when the match is good
-//! (`min_score`), the reference window has texture (`min_texture`) and the best lies inside
-//! the swept interval. Only colour and poses are read: never the renderer's depth.
+//! Depth from colour: multi-view stereo by sweeping depth hypotheses through a reference
+//! frame's rays — on the sphere for an equirectangular frame (sphere sweeping, Meuleman et
+//! al., CVPR 2021, "Real-time sphere sweeping stereo from multiview fisheye images"), and
+//! through fronto-parallel planes for a pinhole frame (plane sweeping, Collins 1996; Häne et
+//! al. 2014 on fisheye images). One method for every camera: the hypothesis is the
+//! projection's own depth kind (the range along the ray for an ERP, the z-depth for a pinhole),
+//! so the point of pixel `p` at hypothesis `t` is `centre + ray(p)·t` with the projection's ray.
 //!
-//! [`SphereSweep`] is a [`DepthEstimator`]: it keeps the last frames of each stream and
-//! matches a frame against the most recent earlier ones whose baseline lies in
-//! `[min_baseline, max_baseline]`, so it runs causally, frame by frame, as the fusion front
-//! door hands it images. A stream's first frame has no partner and gets no depth. Every step
-//! is a pure function of the frames, computed row by row: the depth is the same for any
-//! thread count.
+//! Per frame:
+//! 1. **Partners**: earlier frames of the same stream whose baseline lies in
+//!    `[min_baseline, max_baseline]` (and, for pinholes, whose optical axis is within
+//!    `max_axis_angle_deg`), the one nearest the `baseline` target first, then others at least
+//!    `min_baseline` from those chosen, up to `neighbours`.
+//! 2. **Matching cost**: `hypotheses` depths spaced evenly in inverse depth; at each, every
+//!    partner is sampled where the point would appear in it, and the reference and the warped
+//!    partner are compared by zero-mean normalised cross-correlation (ZNCC) over a window
+//!    (columns wrap round an ERP, rows stop at its poles). The cost is 1 − ZNCC averaged over
+//!    the partners that see the point; a window without texture in the reference costs 1 at
+//!    every depth (it says nothing).
+//! 3. **Aggregation**: semi-global matching (Hirschmüller 2008) along the four image axes —
+//!    a change of one hypothesis between neighbours costs `smoothness_small`, a larger jump
+//!    `smoothness_large` — which carries depth from edges and corners across walls with no
+//!    texture of their own.
+//! 4. **Winner and filters**: the least aggregated cost, refined between its neighbouring
+//!    hypotheses by a parabola; kept when it lies inside the swept interval, is unique (the
+//!    best cost at most `1 − uniqueness` of the best cost more than one hypothesis away) and is
+//!    consistent with the partners' own depths: reprojected into each partner that has a
+//!    depth there, it must agree within `consistency_tolerance` (relative) in at least
+//!    `consistent_partners` of them. The confidence handed to fusion is the share of partners
+//!    that agree.
+//!
+//! Only colour and poses are read: never the renderer's depth. [`StereoDepth`] is a
+//! [`DepthEstimator`] that keeps the last frames of each stream (grey levels, pose and the
+//! depth it estimated), so it runs causally, frame by frame, as the fusion front door hands it
+//! images; a stream's first frame has no partner and gets no depth. Every step is a pure
+//! function of the frames, computed in a fixed order per row or column: the depth is the same
+//! for any thread count.
 
 use std::collections::{BTreeMap, VecDeque};
 
 use glam::Vec3;
 use panofleet_engine::resources::Parallelism;
+use panofleet_render::PinholeIntrinsics;
 use serde::{Deserialize, Serialize};
 
-use crate::depth::{DepthError, DepthEstimator};
+use crate::depth::{DepthError, DepthEstimator, EstimatedDepth};
 use crate::frame::{FrameKey, PosedImage, Projection, WorldToCamera};
 
-/// How many earlier frames of a stream are kept as partners.
-const HISTORY: usize = 8;
+/// How many earlier frames of a stream are kept as candidate partners.
+const HISTORY: usize = 32;
 
-/// Settings of the sphere sweep.
+/// Settings of the stereo depth source. Written in a scene's `mapping` entry as
+/// `depth: Stereo()` (the defaults) or `depth: Stereo(downsample: 4, hypotheses: 96)`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct SphereSweepSettings {
-    /// Range hypotheses, evenly spaced in inverse range.
+pub struct StereoSettings {
+    /// Depth hypotheses, evenly spaced in inverse depth.
     pub hypotheses: u32,
-    /// The nearest range swept, metres.
-    pub min_range: f32,
-    /// The farthest range swept, metres.
-    pub max_range: f32,
-    /// Half side of the matching window, pixels of the swept image (3: 7 × 7).
+    /// The nearest depth swept, metres.
+    pub min_depth: f32,
+    /// The farthest depth swept, metres.
+    pub max_depth: f32,
+    /// Half side of the matching window, pixels of the swept image (2: 5 × 5).
     pub window: u32,
     /// Partner frames matched against each reference.
     pub neighbours: u32,
-    /// Shortest baseline of a partner, metres (shorter pairs cannot tell ranges apart).
+    /// The baseline the first partner is chosen nearest to, metres.
+    pub baseline: f32,
+    /// Shortest baseline of a partner, metres (shorter pairs cannot tell depths apart).
     pub min_baseline: f32,
     /// Longest baseline of a partner, metres (longer pairs see too different views).
     pub max_baseline: f32,
-    /// Least mean ZNCC of the best hypothesis for a pixel to keep its depth.
-    pub min_score: f32,
-    /// Least standard deviation of the reference window's grey level (0–1).
+    /// Largest angle between a pinhole partner's optical axis and the reference's, degrees.
+    pub max_axis_angle_deg: f32,
+    /// Semi-global matching: the cost of a one-hypothesis step between neighbours.
+    pub smoothness_small: f32,
+    /// Semi-global matching: the cost of a larger jump between neighbours.
+    pub smoothness_large: f32,
+    /// Least margin of the best aggregated cost below the best one more than a hypothesis
+    /// away (0 keeps every winner).
+    pub uniqueness: f32,
+    /// Least standard deviation of a reference window's grey level (0–1) for its matching
+    /// cost to count.
     pub min_texture: f32,
+    /// Partners whose own depth must agree for a pixel to keep its depth (0: no check).
+    pub consistent_partners: u32,
+    /// Relative depth difference within which a partner agrees.
+    pub consistency_tolerance: f32,
     /// The frames are swept at 1/`downsample` of their resolution (box-averaged).
     pub downsample: u32,
 }
 
-impl Default for SphereSweepSettings {
+impl Default for StereoSettings {
     fn default() -> Self {
         Self {
             hypotheses: 64,
-            min_range: 0.3,
-            max_range: 12.0,
-            window: 3,
+            min_depth: 0.4,
+            max_depth: 12.0,
+            window: 2,
             neighbours: 2,
+            baseline: 0.25,
             min_baseline: 0.08,
-            max_baseline: 1.5,
-            min_score: 0.7,
-            min_texture: 0.01,
-            downsample: 2,
+            max_baseline: 1.0,
+            max_axis_angle_deg: 30.0,
+            smoothness_small: 0.05,
+            smoothness_large: 0.6,
+            uniqueness: 0.05,
+            min_texture: 0.004,
+            consistent_partners: 1,
+            consistency_tolerance: 0.05,
+            downsample: 4,
         }
     }
 }
 
-impl SphereSweepSettings {
+impl StereoSettings {
     /// Checks the settings; the error names the field and its range.
     pub fn validate(&self) -> Result<(), String> {
         let s = self;
-        let checks: [(&str, bool, &str); 8] = [
+        let unit = |v: f32| (0.0..=1.0).contains(&v);
+        let checks: [(&str, bool, &str); 16] = [
             (
                 "hypotheses",
-                (2..=1024).contains(&s.hypotheses),
-                "2 to 1024",
+                (3..=1024).contains(&s.hypotheses),
+                "3 to 1024",
             ),
             (
-                "min_range",
-                s.min_range > 0.0 && s.min_range < s.max_range,
-                "positive and below max_range",
+                "min_depth",
+                s.min_depth > 0.0 && s.min_depth < s.max_depth,
+                "positive and below max_depth",
             ),
             (
-                "max_range",
-                s.max_range.is_finite() && s.max_range <= 1000.0,
+                "max_depth",
+                s.max_depth.is_finite() && s.max_depth <= 1000.0,
                 "at most 1000 m",
             ),
             ("window", (1..=16).contains(&s.window), "1 to 16"),
-            (
-                "neighbours",
-                (1..=HISTORY as u32).contains(&s.neighbours),
-                "1 to 8",
-            ),
+            ("neighbours", (1..=8).contains(&s.neighbours), "1 to 8"),
             (
                 "min_baseline",
                 s.min_baseline > 0.0 && s.min_baseline < s.max_baseline,
                 "positive and below max_baseline",
             ),
-            ("min_score", (-1.0..=1.0).contains(&s.min_score), "-1 to 1"),
+            (
+                "max_baseline",
+                s.max_baseline.is_finite() && s.max_baseline <= 100.0,
+                "at most 100 m",
+            ),
+            (
+                "baseline",
+                s.baseline >= s.min_baseline && s.baseline <= s.max_baseline,
+                "between min_baseline and max_baseline",
+            ),
+            (
+                "max_axis_angle_deg",
+                s.max_axis_angle_deg > 0.0 && s.max_axis_angle_deg <= 180.0,
+                "above 0 and at most 180",
+            ),
+            (
+                "smoothness_small",
+                s.smoothness_small >= 0.0 && s.smoothness_small <= s.smoothness_large,
+                "at least 0 and at most smoothness_large",
+            ),
+            (
+                "smoothness_large",
+                s.smoothness_large.is_finite() && s.smoothness_large <= 100.0,
+                "at most 100",
+            ),
+            ("uniqueness", unit(s.uniqueness), "0 to 1"),
+            ("min_texture", unit(s.min_texture), "0 to 1"),
+            (
+                "consistent_partners",
+                s.consistent_partners <= s.neighbours,
+                "at most neighbours",
+            ),
+            (
+                "consistency_tolerance",
+                s.consistency_tolerance > 0.0 && s.consistency_tolerance <= 1.0,
+                "above 0 and at most 1",
+            ),
             ("downsample", (1..=16).contains(&s.downsample), "1 to 16"),
         ];
         for (field, ok, range) in checks {
@@ -110,26 +185,50 @@ impl SphereSweepSettings {
                 return Err(format!("stereo `{field}` must be {range}"));
             }
         }
-        if !(s.max_baseline.is_finite() && (0.0..=1.0).contains(&s.min_texture)) {
-            return Err("stereo `max_baseline` must be finite and `min_texture` 0 to 1".into());
-        }
         Ok(())
     }
 }
 
-/// A frame as the sweep keeps it: grey levels at the swept resolution and its pose.
+/// The projection of a frame swept at 1/`s` of its resolution.
+fn swept_projection(projection: &Projection, s: usize) -> Projection {
+    match projection {
+        Projection::Equirectangular { width, height } => Projection::Equirectangular {
+            width: width / s as u32,
+            height: height / s as u32,
+        },
+        Projection::Pinhole(k) => {
+            let f = s as f64;
+            Projection::Pinhole(PinholeIntrinsics {
+                fx: k.fx / f,
+                fy: k.fy / f,
+                cx: (k.cx + 0.5) / f - 0.5,
+                cy: (k.cy + 0.5) / f - 0.5,
+                width: k.width / s as u32,
+                height: k.height / s as u32,
+            })
+        }
+    }
+}
+
+/// A frame as the sweep keeps it: grey levels at the swept resolution, its pose, and the depth
+/// estimated for it (before the consistency check; empty until estimated).
 #[derive(Clone, Debug)]
 struct SweptFrame {
+    projection: Projection,
     width: usize,
     height: usize,
     grey: Vec<f32>,
     centre: Vec3,
+    axis: Vec3,
     to_camera: WorldToCamera,
+    depth: Vec<f32>,
 }
 
 impl SweptFrame {
-    fn of(image: &PosedImage<'_>, colour: &[u8], width: usize, height: usize, s: usize) -> Self {
-        let (gw, gh) = (width / s, height / s);
+    fn of(image: &PosedImage<'_>, colour: &[u8], s: usize) -> Self {
+        let width = image.projection.width() as usize;
+        let projection = swept_projection(&image.projection, s);
+        let (gw, gh) = (projection.width() as usize, projection.height() as usize);
         let mut grey = vec![0.0f32; gw * gh];
         let norm = 1.0 / (255.0 * (s * s) as f32);
         for (r, row) in grey.chunks_mut(gw).enumerate() {
@@ -146,58 +245,95 @@ impl SweptFrame {
                 *g = sum * norm;
             }
         }
-        let m = image.pose.camera_to_world;
+        let to_camera = WorldToCamera::of_pose(&image.pose);
         Self {
+            projection,
             width: gw,
             height: gh,
             grey,
-            centre: m.w_axis.truncate().as_vec3(),
-            to_camera: WorldToCamera::of_pose(&image.pose),
+            centre: to_camera.centre,
+            axis: to_camera.camera_to_world * Vec3::Z,
+            to_camera,
+            depth: Vec::new(),
         }
     }
 
-    /// Bilinear grey level at continuous ERP coordinates (columns wrap, rows clamp).
+    fn wraps(&self) -> bool {
+        matches!(self.projection, Projection::Equirectangular { .. })
+    }
+
+    /// Bilinear grey level at continuous pixel coordinates (ERP columns wrap, rows clamp);
+    /// `None` outside a pinhole image.
     #[inline]
-    fn sample(&self, col: f32, row: f32) -> f32 {
+    fn sample(&self, col: f32, row: f32) -> Option<f32> {
         let (w, h) = (self.width as i64, self.height as i64);
+        if !self.wraps()
+            && !(col >= 0.0 && row >= 0.0 && col <= (w - 1) as f32 && row <= (h - 1) as f32)
+        {
+            return None;
+        }
         let (c0, r0) = (col.floor(), row.floor());
         let (fc, fr) = (col - c0, row - r0);
         let (c0, r0) = (c0 as i64, r0 as i64);
-        let at = |c: i64, r: i64| self.grey[(r.clamp(0, h - 1) * w + c.rem_euclid(w)) as usize];
+        let at = |c: i64, r: i64| {
+            let c = if self.wraps() {
+                c.rem_euclid(w)
+            } else {
+                c.clamp(0, w - 1)
+            };
+            self.grey[(r.clamp(0, h - 1) * w + c) as usize]
+        };
         let top = at(c0, r0) * (1.0 - fc) + at(c0 + 1, r0) * fc;
         let bottom = at(c0, r0 + 1) * (1.0 - fc) + at(c0 + 1, r0 + 1) * fc;
-        top * (1.0 - fr) + bottom * fr
+        Some(top * (1.0 - fr) + bottom * fr)
+    }
+
+    /// The depth this frame holds at the nearest pixel to (col, row), if any.
+    fn depth_near(&self, col: f32, row: f32) -> Option<f32> {
+        let (c, r) = self.projection.nearest_pixel(col, row)?;
+        let d = *self.depth.get(r * self.width + c)?;
+        (d > 0.0).then_some(d)
     }
 }
 
-/// Window means on the sphere: columns wrap round, rows are cut at the poles (the count
-/// differs near them). Keeps its scratch row sums, so the sweep's inner loop allocates nothing.
+/// Window means over an image: ERP columns wrap round, other edges cut the window (the
+/// count differs there). Keeps its scratch row sums, so the sweep's inner loop allocates
+/// nothing.
 struct BoxMean {
     width: usize,
     height: usize,
     half: usize,
+    wrap: bool,
     across: Vec<f32>,
 }
 
 impl BoxMean {
-    fn new(width: usize, height: usize, half: usize) -> Self {
+    fn new(width: usize, height: usize, half: usize, wrap: bool) -> Self {
         Self {
             width,
             height,
             half,
+            wrap,
             across: vec![0.0; width * height],
         }
     }
 
     /// The window mean of `src` into `out`.
     fn apply(&mut self, src: &[f32], out: &mut [f32], par: &Parallelism) {
-        let (width, height, half) = (self.width, self.height, self.half);
+        let (width, height, half, wrap) = (self.width, self.height, self.half, self.wrap);
         par.for_each_chunk_mut(&mut self.across, width, |r, row| {
             let line = &src[r * width..(r + 1) * width];
             for (c, o) in row.iter_mut().enumerate() {
                 let mut sum = 0.0;
-                for d in 0..=2 * half {
-                    sum += line[(c + width * (half + 1) + d - half) % width];
+                if wrap {
+                    for d in 0..=2 * half {
+                        sum += line[(c + width * (half + 1) + d - half) % width];
+                    }
+                } else {
+                    let (lo, hi) = (c.saturating_sub(half), (c + half).min(width - 1));
+                    for v in &line[lo..=hi] {
+                        sum += v;
+                    }
                 }
                 *o = sum;
             }
@@ -206,29 +342,180 @@ impl BoxMean {
         par.for_each_chunk_mut(out, width, |r, row| {
             let lo = r.saturating_sub(half);
             let hi = (r + half).min(height - 1);
-            let count = ((hi - lo + 1) * (2 * half + 1)) as f32;
+            let rows = (hi - lo + 1) as f32;
             for (c, o) in row.iter_mut().enumerate() {
+                let cols = if wrap {
+                    (2 * half + 1) as f32
+                } else {
+                    ((c + half).min(width - 1) - c.saturating_sub(half) + 1) as f32
+                };
                 let mut sum = 0.0;
                 for rr in lo..=hi {
                     sum += across[rr * width + c];
                 }
-                *o = sum / count;
+                *o = sum / (rows * cols);
             }
         });
     }
 }
 
-/// Sphere-sweep stereo as a depth source of the fusion front door (see the module
-/// documentation).
+/// One step of a semi-global matching path: the path cost `out` at a pixel from its matching
+/// cost `cost` and the path cost `prev` (least value `prev_min`) of the pixel before it;
+/// returns the least value of `out`.
+#[inline]
+fn path_step(
+    cost: &[f32],
+    prev: &[f32],
+    prev_min: f32,
+    small: f32,
+    large: f32,
+    out: &mut [f32],
+) -> f32 {
+    let d = cost.len();
+    let jump = prev_min + large;
+    let mut least = f32::INFINITY;
+    for k in 0..d {
+        let mut m = prev[k];
+        if k > 0 {
+            m = m.min(prev[k - 1] + small);
+        }
+        if k + 1 < d {
+            m = m.min(prev[k + 1] + small);
+        }
+        let v = cost[k] + m.min(jump) - prev_min;
+        out[k] = v;
+        least = least.min(v);
+    }
+    least
+}
+
+/// Semi-global aggregation of the cost volume `cost` (pixel-major, `d` hypotheses a pixel)
+/// along rows (both ways) and columns (both ways): the sum of the four path costs.
+fn aggregate(
+    cost: &[f32],
+    w: usize,
+    h: usize,
+    d: usize,
+    small: f32,
+    large: f32,
+    par: &Parallelism,
+) -> Vec<f32> {
+    let mut total = vec![0.0f32; w * h * d];
+    // Along rows: each row is one task, its two paths summed in a fixed order.
+    par.for_each_chunk_mut(&mut total, w * d, |r, row| {
+        let costs = &cost[r * w * d..(r + 1) * w * d];
+        let mut prev = vec![0.0f32; d];
+        let mut next = vec![0.0f32; d];
+        for pass in 0..2 {
+            let mut prev_min = 0.0;
+            for step in 0..w {
+                let c = if pass == 0 { step } else { w - 1 - step };
+                let here = &costs[c * d..(c + 1) * d];
+                prev_min = if step == 0 {
+                    next.copy_from_slice(here);
+                    here.iter().copied().fold(f32::INFINITY, f32::min)
+                } else {
+                    path_step(here, &prev, prev_min, small, large, &mut next)
+                };
+                for (t, v) in row[c * d..(c + 1) * d].iter_mut().zip(&next) {
+                    *t += v;
+                }
+                std::mem::swap(&mut prev, &mut next);
+            }
+        }
+    });
+    // Along columns: each column is one task writing its own column-major buffer, then
+    // added to the total row by row.
+    let mut columns = vec![0.0f32; w * h * d];
+    par.for_each_chunk_mut(&mut columns, h * d, |c, column| {
+        let mut prev = vec![0.0f32; d];
+        let mut next = vec![0.0f32; d];
+        for pass in 0..2 {
+            let mut prev_min = 0.0;
+            for step in 0..h {
+                let r = if pass == 0 { step } else { h - 1 - step };
+                let here = &cost[(r * w + c) * d..(r * w + c + 1) * d];
+                prev_min = if step == 0 {
+                    next.copy_from_slice(here);
+                    here.iter().copied().fold(f32::INFINITY, f32::min)
+                } else {
+                    path_step(here, &prev, prev_min, small, large, &mut next)
+                };
+                for (t, v) in column[r * d..(r + 1) * d].iter_mut().zip(&next) {
+                    *t += v;
+                }
+                std::mem::swap(&mut prev, &mut next);
+            }
+        }
+    });
+    par.for_each_chunk_mut(&mut total, w * d, |r, row| {
+        for c in 0..w {
+            let src = &columns[(c * h + r) * d..(c * h + r + 1) * d];
+            for (t, v) in row[c * d..(c + 1) * d].iter_mut().zip(src) {
+                *t += v;
+            }
+        }
+    });
+    total
+}
+
+/// Keeps a depth only where at least `required` partners, reprojected, agree with it within
+/// `tolerance` (relative); returns the share of partners that agree per pixel (0 where the
+/// depth was dropped, 1 everywhere when `required` is 0: no check). Partners without a depth
+/// at the point neither agree nor disagree.
+fn consistency(
+    reference: &SweptFrame,
+    depth: &mut [f32],
+    partners: &[&SweptFrame],
+    required: u32,
+    tolerance: f32,
+) -> Vec<f32> {
+    let w = reference.width;
+    let to_world = reference.to_camera.camera_to_world;
+    depth
+        .iter_mut()
+        .enumerate()
+        .map(|(i, d)| {
+            if !(*d > 0.0) {
+                return 0.0;
+            }
+            let ray = reference.projection.ray((i % w) as f32, (i / w) as f32);
+            let point = reference.centre + to_world * ray * *d;
+            let mut agree = 0u32;
+            for p in partners {
+                let Some((col, row, expected)) = p.projection.project(p.to_camera.apply(point))
+                else {
+                    continue;
+                };
+                if let Some(seen) = p.depth_near(col, row)
+                    && (seen - expected).abs() <= tolerance * expected
+                {
+                    agree += 1;
+                }
+            }
+            if required == 0 {
+                1.0
+            } else if agree < required {
+                *d = 0.0;
+                0.0
+            } else {
+                agree as f32 / partners.len() as f32
+            }
+        })
+        .collect()
+}
+
+/// Multi-view stereo as a depth source of the fusion front door (see the module
+/// documentation): the sphere sweep on ERP frames, the plane sweep on pinhole frames.
 #[derive(Clone, Debug, Default)]
-pub struct SphereSweep {
-    settings: SphereSweepSettings,
+pub struct StereoDepth {
+    settings: StereoSettings,
     history: BTreeMap<u64, VecDeque<SweptFrame>>,
 }
 
-impl SphereSweep {
-    /// A sweep with `settings` (checked).
-    pub fn new(settings: SphereSweepSettings) -> Result<Self, String> {
+impl StereoDepth {
+    /// A stereo source with `settings` (checked).
+    pub fn new(settings: StereoSettings) -> Result<Self, String> {
         settings.validate()?;
         Ok(Self {
             settings,
@@ -236,9 +523,56 @@ impl SphereSweep {
         })
     }
 
-    /// The range of every pixel of `reference` (at the swept resolution, 0 = none) from
-    /// `partners`.
-    fn sweep(
+    /// The partners of `frame` among `history` (see the module documentation).
+    fn partners<'h>(
+        &self,
+        frame: &SweptFrame,
+        history: &'h VecDeque<SweptFrame>,
+    ) -> Vec<&'h SweptFrame> {
+        let s = &self.settings;
+        let max_angle = s.max_axis_angle_deg.to_radians().cos();
+        let mut candidates: Vec<(f32, usize, &SweptFrame)> = history
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| {
+                let b = (p.centre - frame.centre).length();
+                let same_kind = std::mem::discriminant(&p.projection)
+                    == std::mem::discriminant(&frame.projection)
+                    && p.width == frame.width
+                    && p.height == frame.height;
+                same_kind
+                    && b >= s.min_baseline
+                    && b <= s.max_baseline
+                    && (frame.wraps() || p.axis.dot(frame.axis) >= max_angle)
+            })
+            .map(|(i, p)| {
+                (
+                    ((p.centre - frame.centre).length() - s.baseline).abs(),
+                    i,
+                    p,
+                )
+            })
+            .collect();
+        // Nearest the target baseline first; of equals, the most recent.
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
+        let mut chosen: Vec<&SweptFrame> = Vec::new();
+        for (_, _, p) in candidates {
+            if chosen.len() == s.neighbours as usize {
+                break;
+            }
+            if chosen
+                .iter()
+                .all(|q| (q.centre - p.centre).length() >= s.min_baseline)
+            {
+                chosen.push(p);
+            }
+        }
+        chosen
+    }
+
+    /// The matching cost volume of `reference` against `partners` (pixel-major,
+    /// `hypotheses` a pixel) and the reference's window deviation per pixel.
+    fn cost_volume(
         &self,
         reference: &SweptFrame,
         partners: &[&SweptFrame],
@@ -247,26 +581,23 @@ impl SphereSweep {
         let s = &self.settings;
         let (w, h) = (reference.width, reference.height);
         let n = w * h;
-        let half = s.window as usize;
-        let proj = Projection::Equirectangular {
-            width: w as u32,
-            height: h as u32,
-        };
+        let d = s.hypotheses as usize;
         // World rays of the reference's pixels, and each partner's view of them: the point at
-        // range z is a + b·z in the partner's camera frame.
-        let to_world = reference.to_camera.rotation.transpose();
+        // depth t is a + b·t in the partner's camera frame.
+        let to_world = reference.to_camera.camera_to_world;
         let rays: Vec<Vec3> = (0..n)
-            .map(|i| to_world * proj.ray((i % w) as f32, (i / w) as f32))
+            .map(|i| to_world * reference.projection.ray((i % w) as f32, (i / w) as f32))
             .collect();
         let views: Vec<(Vec3, Vec<Vec3>)> = partners
             .iter()
             .map(|p| {
                 let a = p.to_camera.apply(reference.centre);
-                let b = rays.iter().map(|d| p.to_camera.rotation * *d).collect();
+                let b = rays.iter().map(|r| p.to_camera.rotation * *r).collect();
                 (a, b)
             })
             .collect();
-        let mut window = BoxMean::new(w, h, half);
+        drop(rays);
+        let mut window = BoxMean::new(w, h, s.window as usize, reference.wraps());
         let mut i_mean = vec![0.0f32; n];
         window.apply(&reference.grey, &mut i_mean, par);
         let mut product: Vec<f32> = reference.grey.iter().map(|v| v * v).collect();
@@ -275,32 +606,29 @@ impl SphereSweep {
         for (v, m) in i_var.iter_mut().zip(&i_mean) {
             *v = (*v - m * m).max(0.0);
         }
-        let d = s.hypotheses as usize;
-        let (inv_near, inv_far) = (1.0 / s.min_range, 1.0 / s.max_range);
+        let min_var = s.min_texture * s.min_texture;
+        let (inv_near, inv_far) = (1.0 / s.min_depth, 1.0 / s.max_depth);
         let step = (inv_near - inv_far) / (d - 1) as f32;
-        let mut best = vec![f32::NEG_INFINITY; n];
-        let mut best_at = vec![0usize; n];
-        let mut before = vec![f32::NAN; n];
-        let mut after = vec![f32::NAN; n];
-        let mut previous = vec![f32::NAN; n];
+        let mut cost = vec![0.0f32; n * d];
         let mut warped = vec![0.0f32; n];
+        let mut seen = vec![false; n];
         let (mut j_mean, mut jj, mut ij) = (vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
         let mut score = vec![0.0f32; n];
+        let mut count = vec![0u8; n];
         for k in 0..d {
-            let range = 1.0 / (inv_far + step * k as f32);
+            let depth = 1.0 / (inv_far + step * k as f32);
             score.fill(0.0);
+            count.fill(0);
             for ((a, b), partner) in views.iter().zip(partners) {
-                let seen = Projection::Equirectangular {
-                    width: partner.width as u32,
-                    height: partner.height as u32,
-                };
-                par.for_each_chunk_mut(&mut warped, w, |r, row| {
-                    for (c, out) in row.iter_mut().enumerate() {
-                        let q = *a + b[r * w + c] * range;
-                        *out = match seen.project(q) {
-                            Some((col, rw, _)) => partner.sample(col, rw),
-                            None => 0.0,
-                        };
+                par.for_each_chunk_pair_mut(&mut warped, w, &mut seen, w, |r, row, seen_row| {
+                    for (c, (out, ok)) in row.iter_mut().zip(seen_row.iter_mut()).enumerate() {
+                        let q = *a + b[r * w + c] * depth;
+                        let v = partner
+                            .projection
+                            .project(q)
+                            .and_then(|(col, rw, _)| partner.sample(col, rw));
+                        *out = v.unwrap_or(0.0);
+                        *ok = v.is_some();
                     }
                 });
                 window.apply(&warped, &mut j_mean, par);
@@ -313,6 +641,9 @@ impl SphereSweep {
                 }
                 window.apply(&product, &mut ij, par);
                 for p in 0..n {
+                    if !seen[p] {
+                        continue;
+                    }
                     let jv = (jj[p] - j_mean[p] * j_mean[p]).max(0.0);
                     let denom = (i_var[p] * jv).sqrt();
                     score[p] += if denom > 1e-9 {
@@ -320,45 +651,75 @@ impl SphereSweep {
                     } else {
                         -1.0
                     };
+                    count[p] += 1;
                 }
             }
-            let inv_partners = 1.0 / views.len() as f32;
             for p in 0..n {
-                let v = score[p] * inv_partners;
-                if v > best[p] {
-                    best[p] = v;
-                    best_at[p] = k;
-                    before[p] = previous[p];
-                    after[p] = f32::NAN;
-                } else if best_at[p] + 1 == k {
-                    after[p] = v;
-                }
-                previous[p] = v;
+                cost[p * d + k] = if i_var[p] < min_var || count[p] == 0 {
+                    1.0
+                } else {
+                    1.0 - score[p] / count[p] as f32
+                };
             }
         }
-        (0..n)
-            .map(|p| {
-                let k = best_at[p];
-                let textured = i_var[p].sqrt() >= s.min_texture;
-                if !(best[p] >= s.min_score && textured && k > 0 && k + 1 < d) {
-                    return 0.0;
+        cost
+    }
+
+    /// The depth of every pixel of `reference` (at the swept resolution, 0 = none) from
+    /// `partners`, before the consistency check.
+    fn sweep(
+        &self,
+        reference: &SweptFrame,
+        partners: &[&SweptFrame],
+        par: &Parallelism,
+    ) -> Vec<f32> {
+        let s = &self.settings;
+        let (w, h) = (reference.width, reference.height);
+        let d = s.hypotheses as usize;
+        let cost = self.cost_volume(reference, partners, par);
+        let total = aggregate(&cost, w, h, d, s.smoothness_small, s.smoothness_large, par);
+        drop(cost);
+        let (inv_near, inv_far) = (1.0 / s.min_depth, 1.0 / s.max_depth);
+        let step = (inv_near - inv_far) / (d - 1) as f32;
+        let mut depth = vec![0.0f32; w * h];
+        par.for_each_chunk_mut(&mut depth, w, |r, row| {
+            for (c, out) in row.iter_mut().enumerate() {
+                let v = &total[(r * w + c) * d..(r * w + c + 1) * d];
+                let (mut k, mut best) = (0, f32::INFINITY);
+                for (i, x) in v.iter().enumerate() {
+                    if *x < best {
+                        (k, best) = (i, *x);
+                    }
                 }
-                let (l, c, r) = (before[p], best[p], after[p]);
-                let curvature = l - 2.0 * c + r;
-                let offset = if curvature < 0.0 {
-                    (0.5 * (l - r) / curvature).clamp(-0.5, 0.5)
+                if k == 0 || k + 1 == d {
+                    continue;
+                }
+                let second = v
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| i.abs_diff(k) > 1)
+                    .map(|(_, x)| *x)
+                    .fold(f32::INFINITY, f32::min);
+                if best > (1.0 - s.uniqueness) * second {
+                    continue;
+                }
+                let (l, m, rr) = (v[k - 1], best, v[k + 1]);
+                let curvature = l - 2.0 * m + rr;
+                let offset = if curvature > 0.0 {
+                    (0.5 * (l - rr) / curvature).clamp(-0.5, 0.5)
                 } else {
                     0.0
                 };
-                1.0 / (inv_far + step * (k as f32 + offset))
-            })
-            .collect()
+                *out = 1.0 / (inv_far + step * (k as f32 + offset));
+            }
+        });
+        depth
     }
 }
 
-impl DepthEstimator for SphereSweep {
+impl DepthEstimator for StereoDepth {
     fn name(&self) -> &str {
-        "Stereo(SphereSweep)"
+        "Stereo"
     }
 
     fn estimate(
@@ -366,48 +727,51 @@ impl DepthEstimator for SphereSweep {
         image: &PosedImage<'_>,
         key: FrameKey,
         parallelism: &Parallelism,
-    ) -> Result<Option<Vec<f32>>, DepthError> {
-        let Projection::Equirectangular { width, height } = image.projection else {
-            return Err(DepthError::MissingInput {
-                source_name: self.name().to_string(),
-                what: "an equirectangular image (the sphere sweep reads ERP frames)",
-            });
-        };
+    ) -> Result<Option<EstimatedDepth>, DepthError> {
         let Some(colour) = image.colour else {
             return Err(DepthError::MissingInput {
                 source_name: self.name().to_string(),
                 what: "colour",
             });
         };
-        let (width, height) = (width as usize, height as usize);
+        let (width, height) = (
+            image.projection.width() as usize,
+            image.projection.height() as usize,
+        );
         let s = self.settings.downsample as usize;
-        if width < s * (2 * self.settings.window as usize + 2) || height < s * 4 {
+        let least = 2 * self.settings.window as usize + 2;
+        if width / s < least || height / s < least {
             return Err(DepthError::Estimator {
                 source_name: self.name().to_string(),
-                message: format!("a {width}×{height} frame is too small for the sweep"),
+                message: format!(
+                    "a {width}×{height} frame is too small for a {}-pixel window at 1/{s} resolution; lower `downsample` or `window`",
+                    2 * self.settings.window + 1
+                ),
             });
         }
-        let frame = SweptFrame::of(image, colour, width, height, s);
-        let partners: Vec<&SweptFrame> = self
-            .history
-            .get(&key.stream)
-            .into_iter()
-            .flatten()
-            .rev()
-            .filter(|p| {
-                let b = (p.centre - frame.centre).length();
-                b >= self.settings.min_baseline && b <= self.settings.max_baseline
-            })
-            .take(self.settings.neighbours as usize)
-            .collect();
+        let mut frame = SweptFrame::of(image, colour, s);
+        let empty = VecDeque::new();
+        let history = self.history.get(&key.stream).unwrap_or(&empty);
+        let partners = self.partners(&frame, history);
         let mut depth = vec![0.0f32; width * height];
+        let mut weight = vec![0.0f32; width * height];
         if !partners.is_empty() {
-            let coarse = self.sweep(&frame, &partners, parallelism);
+            let raw = self.sweep(&frame, &partners, parallelism);
+            let mut kept = raw.clone();
+            let confidence = consistency(
+                &frame,
+                &mut kept,
+                &partners,
+                self.settings.consistent_partners,
+                self.settings.consistency_tolerance,
+            );
+            frame.depth = raw;
             let gw = frame.width;
-            for (i, d) in depth.iter_mut().enumerate() {
-                let (r, c) = ((i / width) / s, (i % width) / s);
-                if r < frame.height && c < gw {
-                    *d = coarse[r * gw + c];
+            for (i, (d, c)) in depth.iter_mut().zip(weight.iter_mut()).enumerate() {
+                let (r, col) = ((i / width) / s, (i % width) / s);
+                if r < frame.height && col < gw {
+                    *d = kept[r * gw + col];
+                    *c = confidence[r * gw + col];
                 }
             }
         }
@@ -416,13 +780,17 @@ impl DepthEstimator for SphereSweep {
         if history.len() > HISTORY {
             history.pop_front();
         }
-        Ok(Some(depth))
+        Ok(Some(EstimatedDepth {
+            depth,
+            weight: Some(weight),
+        }))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::depth::DepthModel;
     use glam::DVec3;
     use panofleet_engine::camera::CameraPlacement;
     use panofleet_render::CameraPose;
@@ -453,58 +821,103 @@ mod tests {
         0.15 + 0.7 * v
     }
 
-    /// An ERP frame from inside the box x ∈ [−3, 3], y ∈ [−2.5, 2.5], z ∈ [0, 2.6] (metres),
-    /// its walls textured: colour and the true range of every pixel.
-    fn render(pose: &CameraPose, width: u32, height: u32) -> (Vec<u8>, Vec<f32>) {
-        let proj = Projection::Equirectangular { width, height };
-        let o = pose.camera_to_world.w_axis.truncate().as_vec3();
-        let r = pose.rotation().as_mat3();
+    /// The distance along unit ray `d` from `o` to the first surface: the inside of the room
+    /// x ∈ [−3, 3], y ∈ [−2.5, 2.5], z ∈ [0, 2.6] (metres), and, when `with_box`, the outside
+    /// of a box x ∈ [1, 1.6], y ∈ [−0.4, 0.4], z ∈ [0, 0.9] standing in it.
+    fn hit(o: Vec3, d: Vec3, with_box: bool) -> f32 {
         let (lo, hi) = (Vec3::new(-3.0, -2.5, 0.0), Vec3::new(3.0, 2.5, 2.6));
-        let mut rgb = Vec::new();
-        let mut range = Vec::new();
-        for row in 0..height {
-            for col in 0..width {
-                let d = r * proj.ray(col as f32, row as f32);
-                let mut t = f32::INFINITY;
-                for k in 0..3 {
-                    if d[k] > 1e-6 {
-                        t = t.min((hi[k] - o[k]) / d[k]);
-                    } else if d[k] < -1e-6 {
-                        t = t.min((lo[k] - o[k]) / d[k]);
-                    }
-                }
-                let g = (texture(o + d * t) * 255.0).round() as u8;
-                rgb.extend_from_slice(&[g, g, g]);
-                range.push(t);
+        let mut t = f32::INFINITY;
+        for k in 0..3 {
+            if d[k] > 1e-6 {
+                t = t.min((hi[k] - o[k]) / d[k]);
+            } else if d[k] < -1e-6 {
+                t = t.min((lo[k] - o[k]) / d[k]);
             }
         }
-        (rgb, range)
+        if with_box {
+            let (blo, bhi) = (Vec3::new(1.0, -0.4, 0.0), Vec3::new(1.6, 0.4, 0.9));
+            let (mut near, mut far) = (0.0f32, f32::INFINITY);
+            for k in 0..3 {
+                if d[k].abs() < 1e-9 {
+                    if o[k] < blo[k] || o[k] > bhi[k] {
+                        far = -1.0;
+                    }
+                    continue;
+                }
+                let (a, b) = ((blo[k] - o[k]) / d[k], (bhi[k] - o[k]) / d[k]);
+                near = near.max(a.min(b));
+                far = far.min(a.max(b));
+            }
+            if near <= far && near > 0.0 {
+                t = t.min(near);
+            }
+        }
+        t
     }
 
-    fn pose(x: f64, y: f64) -> CameraPose {
+    /// A frame of `projection` at `pose` of the textured room: colour and the true depth of
+    /// every pixel (the projection's depth kind).
+    fn render(projection: &Projection, pose: &CameraPose, with_box: bool) -> (Vec<u8>, Vec<f32>) {
+        let o = pose.camera_to_world.w_axis.truncate().as_vec3();
+        let r = pose.rotation().as_mat3();
+        let mut rgb = Vec::new();
+        let mut depth = Vec::new();
+        for row in 0..projection.height() {
+            for col in 0..projection.width() {
+                let ray = projection.ray(col as f32, row as f32);
+                let d = r * ray.normalize();
+                let t = hit(o, d, with_box);
+                let g = (texture(o + d * t) * 255.0).round() as u8;
+                rgb.extend_from_slice(&[g, g, g]);
+                depth.push(t / ray.length());
+            }
+        }
+        (rgb, depth)
+    }
+
+    fn pose(x: f64, y: f64, yaw: f64) -> CameraPose {
         CameraPose::level(&CameraPlacement {
             position: DVec3::new(x, y, 1.2),
-            yaw: 0.3,
+            yaw,
         })
     }
 
-    /// Sweeps the third of three frames against the first two; (estimate, truth).
-    fn sweep_third(threads: usize) -> (Vec<f32>, Vec<f32>) {
-        let (w, h) = (256, 128);
-        let mut sweep = SphereSweep::new(SphereSweepSettings::default()).unwrap();
+    fn erp() -> Projection {
+        Projection::Equirectangular {
+            width: 256,
+            height: 128,
+        }
+    }
+
+    fn pinhole() -> Projection {
+        Projection::Pinhole(PinholeIntrinsics {
+            fx: 96.0,
+            fy: 96.0,
+            cx: 95.5,
+            cy: 71.5,
+            width: 192,
+            height: 144,
+        })
+    }
+
+    /// Runs `settings` over frames at `positions` (facing `yaw`); the last frame's
+    /// (estimate, weight, truth).
+    fn sweep_last(
+        projection: Projection,
+        settings: StereoSettings,
+        positions: &[(f64, f64)],
+        yaw: f64,
+        with_box: bool,
+        threads: usize,
+    ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+        let mut stereo = StereoDepth::new(settings).unwrap();
         let par = Parallelism::with_threads(threads);
-        let mut last = (Vec::new(), Vec::new());
-        for (k, (x, y)) in [(0.0, 0.0), (0.25, 0.1), (0.1, 0.3)]
-            .into_iter()
-            .enumerate()
-        {
-            let pose = pose(x, y);
-            let (rgb, truth) = render(&pose, w, h);
+        let mut last = Default::default();
+        for (k, &(x, y)) in positions.iter().enumerate() {
+            let pose = pose(x, y, yaw);
+            let (rgb, truth) = render(&projection, &pose, with_box);
             let image = PosedImage {
-                projection: Projection::Equirectangular {
-                    width: w,
-                    height: h,
-                },
+                projection,
                 pose,
                 depth: &[],
                 colour: Some(&rgb),
@@ -514,64 +927,230 @@ mod tests {
                 stream: 0,
                 image: k as u64,
             };
-            let depth = sweep.estimate(&image, key, &par).unwrap().unwrap();
+            let out = stereo.estimate(&image, key, &par).unwrap().unwrap();
             if k == 0 {
                 assert!(
-                    depth.iter().all(|d| *d == 0.0),
+                    out.depth.iter().all(|d| *d == 0.0),
                     "a first frame has no partner"
                 );
             }
-            last = (depth, truth);
+            last = (out.depth, out.weight.unwrap(), truth);
         }
         last
     }
 
-    #[test]
-    fn a_textured_room_is_recovered_from_colour_alone() {
-        let (depth, truth) = sweep_third(1);
+    /// (share of pixels kept, AbsRel, share within δ < 1.25) of `depth` against `truth`.
+    fn score(depth: &[f32], truth: &[f32]) -> (f64, f64, f64) {
         let kept: Vec<f32> = depth
             .iter()
-            .zip(&truth)
+            .zip(truth)
             .filter(|(d, _)| **d > 0.0)
             .map(|(d, t)| (d - t).abs() / t)
             .collect();
         let share = kept.len() as f64 / depth.len() as f64;
-        let abs_rel = kept.iter().map(|e| *e as f64).sum::<f64>() / kept.len() as f64;
-        let within = kept.iter().filter(|e| **e < 0.25).count() as f64 / kept.len() as f64;
-        eprintln!("kept {share:.3}, AbsRel {abs_rel:.4}, δ<1.25 {within:.3}");
+        let abs_rel = kept.iter().map(|e| *e as f64).sum::<f64>() / kept.len().max(1) as f64;
+        let within = kept.iter().filter(|e| **e < 0.25).count() as f64 / kept.len().max(1) as f64;
+        (share, abs_rel, within)
+    }
+
+    const PATH: [(f64, f64); 4] = [(0.0, 0.0), (0.25, 0.1), (0.1, 0.3), (-0.1, 0.05)];
+
+    #[test]
+    fn the_sphere_sweep_recovers_a_textured_room_and_a_box() {
+        let settings = StereoSettings {
+            downsample: 2,
+            ..StereoSettings::default()
+        };
+        let (depth, weight, truth) = sweep_last(erp(), settings, &PATH, 0.3, true, 1);
+        let (share, abs_rel, within) = score(&depth, &truth);
+        eprintln!("ERP: kept {share:.3}, AbsRel {abs_rel:.4}, δ<1.25 {within:.3}");
         assert!(share > 0.6, "kept {share:.3} of the pixels");
+        assert!(abs_rel < 0.05, "AbsRel {abs_rel:.4}");
+        assert!(within > 0.95, "δ<1.25 on {within:.3}");
+        assert!(
+            depth
+                .iter()
+                .zip(&weight)
+                .all(|(d, w)| (*d > 0.0) == (*w > 0.0)),
+            "a kept depth has a weight, a dropped one none"
+        );
+    }
+
+    #[test]
+    fn the_plane_sweep_recovers_a_textured_room_and_a_box() {
+        let settings = StereoSettings {
+            downsample: 1,
+            ..StereoSettings::default()
+        };
+        // Facing the box (+x), moving across the view.
+        let path = [(-1.0, 0.0), (-1.0, 0.25), (-1.1, -0.1), (-0.9, 0.1)];
+        let (depth, _, truth) = sweep_last(pinhole(), settings, &path, 0.0, true, 1);
+        let (share, abs_rel, within) = score(&depth, &truth);
+        eprintln!("pinhole: kept {share:.3}, AbsRel {abs_rel:.4}, δ<1.25 {within:.3}");
+        assert!(share > 0.5, "kept {share:.3} of the pixels");
         assert!(abs_rel < 0.05, "AbsRel {abs_rel:.4}");
         assert!(within > 0.95, "δ<1.25 on {within:.3}");
     }
 
     #[test]
     fn the_sweep_is_the_same_for_any_thread_count() {
-        let one = sweep_third(1).0;
+        let settings = StereoSettings::default();
+        let one = sweep_last(erp(), settings, &PATH, 0.3, true, 1);
         for threads in [2, 4] {
-            let many = sweep_third(threads).0;
+            let many = sweep_last(erp(), settings, &PATH, 0.3, true, threads);
+            let same =
+                |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
             assert!(
-                one.iter()
-                    .zip(&many)
-                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                same(&one.0, &many.0) && same(&one.1, &many.1),
                 "{threads} threads"
             );
         }
     }
 
     #[test]
+    fn consistency_removes_a_planted_outlier() {
+        let projection = Projection::Equirectangular {
+            width: 64,
+            height: 32,
+        };
+        let frame = |x: f64, with_depth: bool| {
+            let pose = pose(x, 0.0, 0.0);
+            let (rgb, truth) = render(&projection, &pose, false);
+            let image = PosedImage {
+                projection,
+                pose,
+                depth: &[],
+                colour: Some(&rgb),
+                labels: None,
+            };
+            let mut f = SweptFrame::of(&image, &rgb, 1);
+            if with_depth {
+                f.depth = truth.clone();
+            }
+            (f, truth)
+        };
+        let (reference, truth) = frame(0.0, false);
+        let (a, _) = frame(0.2, true);
+        let (b, _) = frame(-0.2, true);
+        let mut depth = truth.clone();
+        let planted = 16 * 64 + 20;
+        depth[planted] *= 0.7;
+        let weight = consistency(&reference, &mut depth, &[&a, &b], 1, 0.05);
+        assert_eq!(depth[planted], 0.0, "the outlier is dropped");
+        let kept = depth.iter().filter(|d| **d > 0.0).count();
+        assert!(kept * 10 > depth.len() * 9, "the true depths stay: {kept}");
+        assert_eq!(weight[planted], 0.0);
+        assert!(weight[0] > 0.0);
+    }
+
+    /// Distance from `p` to the nearest surface of the test room and its box.
+    fn surface_distance(p: Vec3) -> f32 {
+        let (lo, hi) = (Vec3::new(-3.0, -2.5, 0.0), Vec3::new(3.0, 2.5, 2.6));
+        let mut d = f32::INFINITY;
+        for k in 0..3 {
+            d = d.min((p[k] - lo[k]).abs()).min((hi[k] - p[k]).abs());
+        }
+        let (blo, bhi) = (Vec3::new(1.0, -0.4, 0.0), Vec3::new(1.6, 0.4, 0.9));
+        let outside = (blo - p).max(p - bhi).max(Vec3::ZERO);
+        let inside = (blo - p).max(p - bhi).max_element().min(0.0);
+        d.min(outside.length() + inside.abs())
+    }
+
+    #[test]
+    fn a_colour_folder_with_tum_poses_fuses_end_to_end() {
+        use crate::mesh::ColouredMesh;
+        use crate::sequence_fusion::{FuseOptions, fuse_sequence};
+        use crate::{MeshOptions, TsdfConfig, extract_mesh};
+        let root =
+            std::env::temp_dir().join(format!("panofleet-stereo-tum-{}", std::process::id()));
+        let dir = root.join("erp");
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(dir.join("color")).unwrap();
+        let projection = erp();
+        let mut tum = String::from("# timestamp tx ty tz qx qy qz qw\n");
+        let path = [
+            (-0.6, -0.2),
+            (-0.35, -0.1),
+            (-0.1, 0.0),
+            (0.15, 0.1),
+            (0.4, 0.2),
+            (0.65, 0.3),
+        ];
+        for (i, &(x, y)) in path.iter().enumerate() {
+            let pose = pose(x, y, 0.3);
+            let (rgb, _) = render(&projection, &pose, true);
+            image::RgbImage::from_raw(projection.width(), projection.height(), rgb)
+                .unwrap()
+                .save(dir.join("color").join(format!("{i:08}.png")))
+                .unwrap();
+            let (_, q, t) = pose.camera_to_world.to_scale_rotation_translation();
+            tum.push_str(&format!(
+                "{}.0 {} {} {} {} {} {} {}\n",
+                i, t.x, t.y, t.z, q.x, q.y, q.z, q.w
+            ));
+        }
+        std::fs::write(dir.join("trajectory.tum"), &tum).unwrap();
+        let par = Parallelism::with_threads(2);
+        let mut options = FuseOptions {
+            volume: TsdfConfig::with_voxel_size(0.05),
+            depth: DepthModel::Stereo(StereoSettings {
+                downsample: 2,
+                ..StereoSettings::default()
+            }),
+            ..FuseOptions::default()
+        };
+        let (volume, report) = fuse_sequence(&root, &options, &par, &mut |_, _| {}).unwrap();
+        assert_eq!(report.frames, path.len());
+        let mesh: ColouredMesh = extract_mesh(&volume, &MeshOptions::default(), &par);
+        assert!(
+            mesh.positions.len() > 1000,
+            "{} vertices",
+            mesh.positions.len()
+        );
+        // Six small frames, the first two without partners: most of the surface lies on the
+        // room (a wrong pose convention puts almost none there).
+        let near = mesh
+            .positions
+            .iter()
+            .filter(|v| surface_distance(**v) < 0.1)
+            .count();
+        assert!(
+            near * 10 > mesh.positions.len() * 7,
+            "{near} of {} vertices within 10 cm of the room",
+            mesh.positions.len()
+        );
+        // Depth that is not there cannot be read; a trajectory that misses frames is named.
+        options.depth = DepthModel::GroundTruth;
+        let e = fuse_sequence(&root, &options, &par, &mut |_, _| {}).unwrap_err();
+        assert!(e.to_string().contains("--depth stereo"), "{e}");
+        let short: String = tum.lines().take(4).map(|l| format!("{l}\n")).collect();
+        std::fs::write(dir.join("trajectory.tum"), short).unwrap();
+        options.depth = DepthModel::Stereo(StereoSettings::default());
+        let e = fuse_sequence(&root, &options, &par, &mut |_, _| {}).unwrap_err();
+        assert!(e.to_string().contains("3 poses for 6 frames"), "{e}");
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    #[test]
     fn settings_and_inputs_are_checked() {
-        let bad = SphereSweepSettings {
+        let bad = StereoSettings {
             hypotheses: 1,
             ..Default::default()
         };
-        assert!(SphereSweep::new(bad).unwrap_err().contains("hypotheses"));
-        let mut sweep = SphereSweep::default();
+        assert!(StereoDepth::new(bad).unwrap_err().contains("hypotheses"));
+        let bad = StereoSettings {
+            consistent_partners: 3,
+            ..Default::default()
+        };
+        assert!(
+            StereoDepth::new(bad)
+                .unwrap_err()
+                .contains("consistent_partners")
+        );
+        let mut stereo = StereoDepth::default();
         let image = PosedImage {
-            projection: Projection::Equirectangular {
-                width: 64,
-                height: 32,
-            },
-            pose: pose(0.0, 0.0),
+            projection: erp(),
+            pose: pose(0.0, 0.0, 0.0),
             depth: &[],
             colour: None,
             labels: None,
@@ -580,7 +1159,7 @@ mod tests {
             stream: 0,
             image: 0,
         };
-        let e = sweep
+        let e = stereo
             .estimate(&image, key, &Parallelism::serial())
             .unwrap_err();
         assert!(e.to_string().contains("colour"), "{e}");

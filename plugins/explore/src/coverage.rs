@@ -89,6 +89,7 @@ impl CoverageTarget {
                     depth: &image.depth,
                     colour: None,
                     mask: None,
+                    weight: None,
                 },
                 parallelism,
             );

@@ -202,7 +202,14 @@ fn resolve(spec: &MappingSpec, scene: &Scene) -> Result<FleetMaps, SceneError> {
             poses: spec.poses,
             seed: scene.seed,
             ignore_labels: ignore,
-        }),
+        })
+        .map_err(|e| {
+            scene.error(
+                "mapping.depth",
+                e.to_string(),
+                "see docs/mapping.md for the depth sources' settings",
+            )
+        })?,
         sharing: spec.maps,
         images: spec.views,
         cameras,

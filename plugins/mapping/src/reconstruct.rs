@@ -199,6 +199,7 @@ pub fn reconstruct(
                         depth: &img.image.depth,
                         colour: None,
                         mask: mask.as_deref(),
+                        weight: None,
                     },
                     &parallelism,
                 );

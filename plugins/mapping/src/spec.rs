@@ -21,8 +21,9 @@ pub struct MappingSpec {
     pub voxel: f32,
     /// Truncation distance, voxels (3).
     pub truncation_voxels: f32,
-    /// Where depth comes from: `GroundTruth` or `Sensor(KinectV1)` (the library's depth
-    /// sources, seeded per frame by the fusion front door's rule).
+    /// Where depth comes from: `GroundTruth`, `Sensor(KinectV1)` or `Stereo(...)` (depth from
+    /// colour by multi-view stereo; the library's depth sources, seeded per frame by the
+    /// fusion front door's rule).
     pub depth: DepthModel,
     /// Where camera poses come from: `GroundTruth` or `Drift(yaw_deg_per_sqrt_m: …,
     /// position_m_per_sqrt_m: …)` (a random walk per metre travelled, seeded per camera).
@@ -132,6 +133,13 @@ fn check(scene: &Scene, m: &MappingSpec) -> Result<(), SceneError> {
                 m.max_depth
             ),
             "use e.g. max_depth: 10.0",
+        ));
+    }
+    if let Err(message) = m.depth.validate() {
+        return Err(scene.error(
+            "mapping.depth",
+            message,
+            "use e.g. depth: Stereo() (the defaults) or Stereo(downsample: 4, hypotheses: 64); see docs/mapping.md",
         ));
     }
     if let PoseSource::Drift(d) = m.poses

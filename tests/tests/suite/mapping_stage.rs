@@ -103,6 +103,43 @@ fn maps_and_worlds_are_the_same_for_any_thread_count() {
 }
 
 #[test]
+fn a_360_camera_alone_maps_the_room_from_colour() {
+    // Stereo reads colour and poses only; the map must still be the room.
+    let mapping = "(voxel: 0.05, depth: Stereo(downsample: 1, min_baseline: 0.2, baseline: 0.5, max_baseline: 1.2), cameras: [\"a\"])";
+    let run = |threads| {
+        let text = scene(mapping).replace(
+            "every: Ticks(2),\n         kind: Erp(width: 160, height: 80, views: Four, view_size: 48)",
+            "every: Ticks(1),\n         kind: Erp(width: 384, height: 192, views: None)",
+        );
+        let scene = Scene::from_ron(&text, None).unwrap_or_else(|e| panic!("{e}"));
+        let mut sim = panofleet::testkit::build(scene, threads).unwrap_or_else(|e| panic!("{e}"));
+        sim.run_to_end();
+        sim
+    };
+    let sim = run(2);
+    let maps = sim.resource::<FleetMaps>();
+    let par = Parallelism::with_threads(2);
+    let mesh = extract_mesh(
+        maps.map(MapOwner::Fleet).unwrap(),
+        &MeshOptions::default(),
+        &par,
+    );
+    let rig = sim.resource::<panofleet::capture::CaptureRig>();
+    let gt = panofleet::mapping::ground_truth_mesh(rig);
+    let report = evaluate_meshes(&mesh, &gt, None, &EvalOptions::default(), &par).unwrap();
+    // Twelve small frames of a room with plain walls give F ≈ 0.67 at 5 cm; wrong depths
+    // (or the ground truth read by mistake: F ≈ 0.99) fail.
+    assert!(
+        report.precision > 0.55 && report.precision < 0.95,
+        "{report:?}"
+    );
+    assert!(report.recall > 0.5, "{report:?}");
+    // The same map for any thread count.
+    let hash = |threads| run(threads).resource::<FleetMaps>().content_hash();
+    assert_eq!(maps.content_hash(), hash(1));
+}
+
+#[test]
 fn per_robot_maps_keep_each_carriers_frames() {
     let sim = run("(voxel: 0.05, maps: PerRobot)", 1);
     let maps = sim.resource::<FleetMaps>();
@@ -152,4 +189,14 @@ fn bad_mapping_values_are_located_errors() {
     );
     let e = error("(depth: Sonar)");
     assert!(e.contains("GroundTruth") && e.contains("Sensor"), "{e}");
+    let e = error("(depth: Stereo(hypotheses: 1))");
+    assert!(
+        e.contains("mapping.depth") && e.contains("hypotheses") && e.contains("Stereo("),
+        "{e}"
+    );
+    let e = error("(depth: Stereo(downsampling: 2))");
+    assert!(
+        e.contains("downsampling") && e.contains("downsample"),
+        "{e}"
+    );
 }

@@ -412,7 +412,8 @@ fn fuse(
         poses: PoseSource::GroundTruth,
         seed,
         ignore_labels: ignore,
-    });
+    })
+    .map_err(|e| StudyError::Eval(e.to_string()))?;
     let (mut fused, mut seconds) = (0usize, 0.0f64);
     for &i in frames {
         for (stream, seq, k) in images_of(c, images, i) {

@@ -9,6 +9,7 @@
 //!
 //! Over the usual size because of its tests (the last quarter: both layouts, resume, the errors).
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use glam::{DMat4, DVec4};
@@ -24,13 +25,13 @@ use panofleet_render::{CameraPose, PinholeIntrinsics};
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
     /// A folder the layout needs is missing.
-    #[error("{}: folder not found; a sequence folder holds depth/ and pose/ (and color/, intrinsics.txt), as `panofleet capture` writes", path.display())]
+    #[error("{}: folder not found; a sequence folder holds depth/ or color/ (or both), pose/ or trajectory.tum (and intrinsics.txt unless it is an ERP folder), as `panofleet capture` writes", path.display())]
     MissingFolder {
         /// The folder.
         path: PathBuf,
     },
     /// The depth folder holds no PNG.
-    #[error("{}: no depth/*.png frames", path.display())]
+    #[error("{}: no frames (no depth/*.png, and no color/*.jpg or *.png)", path.display())]
     NoFrames {
         /// The sequence folder.
         path: PathBuf,
@@ -129,6 +130,9 @@ pub enum DatasetError {
     /// Bad volume settings.
     #[error(transparent)]
     Volume(#[from] VolumeError),
+    /// Bad fusion settings (the message names the field).
+    #[error("{0}")]
+    Settings(String),
 }
 
 /// How a sequence's pixels map to rays.
@@ -173,14 +177,25 @@ impl Default for ReadOptions {
 pub struct FrameFiles {
     /// File stem (`00000012`).
     pub stem: String,
-    /// `depth/<stem>.png`.
-    pub depth: PathBuf,
-    /// `pose/<stem>.txt`.
+    /// `depth/<stem>.png`, when the sequence has depth (a colour-only sequence is fused with
+    /// depth from colour).
+    pub depth: Option<PathBuf>,
+    /// `pose/<stem>.txt`, or the sequence's `trajectory.tum` where its poses come from.
     pub pose: PathBuf,
     /// `color/<stem>.jpg` (or .png), when the sequence has colour.
     pub colour: Option<PathBuf>,
     /// `labels/<stem>.png`, when the sequence has labels.
     pub labels: Option<PathBuf>,
+}
+
+impl FrameFiles {
+    /// The file that names the frame in messages: its depth image, else its colour image.
+    pub fn main_file(&self) -> &Path {
+        self.depth
+            .as_deref()
+            .or(self.colour.as_deref())
+            .unwrap_or(&self.pose)
+    }
 }
 
 /// An opened sequence: its projection and frame files (poses already checked).
@@ -214,6 +229,148 @@ fn numbers(text: &str) -> Result<Vec<f64>, String> {
                 .map_err(|_| format!("`{w}` is not a number"))
         })
         .collect()
+}
+
+/// The poses of the frames `stems` of sequence `dir` from its TUM trajectory `path`
+/// (`timestamp tx ty tz qx qy qz qw` a line, camera-to-world, OpenCV camera axes; `#` starts a
+/// comment). With the sequence's `frames.csv` (columns `index` and `time_ns`, as `panofleet
+/// capture` writes) each frame takes the pose stamped within 1 ms of its time; without it the
+/// trajectory must hold one pose per frame, in frame order.
+pub fn tum_poses(
+    path: &Path,
+    dir: &Path,
+    stems: &[String],
+) -> Result<Vec<CameraPose>, DatasetError> {
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let bad = |line: usize, message: String| DatasetError::BadPose {
+        path: path.to_path_buf(),
+        message: format!("line {line}: {message}"),
+    };
+    let mut stamped: Vec<(f64, CameraPose)> = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(|t| t.parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| {
+                bad(
+                    i + 1,
+                    format!("not a number ({e}); a TUM line is `timestamp tx ty tz qx qy qz qw`"),
+                )
+            })?;
+        if v.len() != 8 {
+            return Err(bad(
+                i + 1,
+                format!(
+                    "{} numbers; a TUM line is `timestamp tx ty tz qx qy qz qw` (8)",
+                    v.len()
+                ),
+            ));
+        }
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(bad(i + 1, "a NaN or infinite value".into()));
+        }
+        let q = glam::DQuat::from_xyzw(v[4], v[5], v[6], v[7]);
+        if (q.length() - 1.0).abs() > 1e-3 {
+            return Err(bad(
+                i + 1,
+                format!(
+                    "the quaternion (qx qy qz qw) has length {:.4}, not 1",
+                    q.length()
+                ),
+            ));
+        }
+        let m = glam::DMat4::from_rotation_translation(
+            q.normalize(),
+            glam::DVec3::new(v[1], v[2], v[3]),
+        );
+        let pose = CameraPose { camera_to_world: m };
+        validate_pose(&pose).map_err(|e| bad(i + 1, e.to_string()))?;
+        stamped.push((v[0], pose));
+    }
+    let times = frame_times(dir)?;
+    match times {
+        None if stamped.len() == stems.len() => Ok(stamped.into_iter().map(|(_, p)| p).collect()),
+        None => Err(DatasetError::BadPose {
+            path: path.to_path_buf(),
+            message: format!(
+                "{} poses for {} frames; give one pose per frame in frame order, or a frames.csv (index,time_ns) beside it to match poses to frames by time",
+                stamped.len(),
+                stems.len()
+            ),
+        }),
+        Some(times) => stems
+            .iter()
+            .map(|stem| {
+                let t = times.get(stem).copied().ok_or_else(|| DatasetError::BadPose {
+                    path: dir.join("frames.csv"),
+                    message: format!("frame {stem} has no row (index,time_ns)"),
+                })?;
+                stamped
+                    .iter()
+                    .filter(|(s, _)| (s - t).abs() <= 1e-3)
+                    .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+                    .map(|(_, p)| *p)
+                    .ok_or_else(|| DatasetError::MissingPose {
+                        path: path.to_path_buf(),
+                    })
+                    .map_err(|_| DatasetError::BadPose {
+                        path: path.to_path_buf(),
+                        message: format!(
+                            "no pose within 1 ms of frame {stem} (t = {t:.6} s); remove the frames the trajectory lacks"
+                        ),
+                    })
+            })
+            .collect(),
+    }
+}
+
+/// Frame times (seconds) by frame stem from `dir/frames.csv`, when it exists.
+fn frame_times(dir: &Path) -> Result<Option<BTreeMap<String, f64>>, DatasetError> {
+    let path = dir.join("frames.csv");
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(None);
+    };
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(str::trim)
+        .collect();
+    let column = |name: &str| header.iter().position(|h| *h == name);
+    let (Some(index), Some(time)) = (column("index"), column("time_ns")) else {
+        return Err(DatasetError::BadPose {
+            path,
+            message: "the header needs the columns `index` and `time_ns`".into(),
+        });
+    };
+    let mut out = BTreeMap::new();
+    for (i, line) in lines.enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        let (Some(stem), Some(ns)) = (cells.get(index), cells.get(time)) else {
+            return Err(DatasetError::BadPose {
+                path: path.clone(),
+                message: format!("line {}: too few columns", i + 2),
+            });
+        };
+        let ns: u64 = ns.parse().map_err(|_| DatasetError::BadPose {
+            path: path.clone(),
+            message: format!(
+                "line {}: time_ns {ns:?} is not a whole number of nanoseconds",
+                i + 2
+            ),
+        })?;
+        out.insert(stem.to_string(), ns as f64 * 1e-9);
+    }
+    Ok(Some(out))
 }
 
 /// Reads a 4×4 camera-to-world pose file (rows of four numbers).
@@ -333,22 +490,35 @@ impl Sequence {
         }
         let depth_dir = dir.join("depth");
         let pose_dir = dir.join("pose");
-        for d in [&depth_dir, &pose_dir] {
-            if !d.is_dir() {
-                return Err(DatasetError::MissingFolder { path: d.clone() });
-            }
+        let colour_dir = dir.join("color");
+        let tum = dir.join("trajectory.tum");
+        let has_depth = depth_dir.is_dir();
+        if !has_depth && !colour_dir.is_dir() {
+            return Err(DatasetError::MissingFolder { path: depth_dir });
         }
-        let mut stems: Vec<String> = std::fs::read_dir(&depth_dir)
-            .map_err(io_err(&depth_dir))?
+        if !pose_dir.is_dir() && !tum.is_file() {
+            return Err(DatasetError::MissingFolder { path: pose_dir });
+        }
+        // Frames are the depth images, or the colour images of a colour-only sequence.
+        let (list_dir, extensions): (&Path, &[&str]) = if has_depth {
+            (&depth_dir, &["png"])
+        } else {
+            (&colour_dir, &["jpg", "png"])
+        };
+        let mut stems: Vec<String> = std::fs::read_dir(list_dir)
+            .map_err(io_err(list_dir))?
             .filter_map(|e| e.ok())
             .filter_map(|e| {
                 let p = e.path();
-                (p.extension().and_then(|x| x.to_str()) == Some("png"))
+                let ext = p.extension().and_then(|x| x.to_str())?;
+                extensions
+                    .contains(&ext)
                     .then(|| p.file_stem()?.to_str().map(str::to_owned))
                     .flatten()
             })
             .filter(|s| !s.starts_with('.'))
             .collect();
+        stems.dedup();
         if stems.is_empty() {
             return Err(DatasetError::NoFrames {
                 path: dir.to_path_buf(),
@@ -360,15 +530,28 @@ impl Sequence {
         } else {
             stems.sort();
         }
-        let colour_dir = dir.join("color");
-        let has_colour = options.colour && colour_dir.is_dir();
+        stems.dedup();
+        let has_colour = (options.colour || !has_depth) && colour_dir.is_dir();
         let labels_dir = dir.join("labels");
         let has_labels = options.labels && labels_dir.is_dir();
+        // Poses: one file per frame, or a TUM trajectory matched to the frames.
+        let from_tum = (!pose_dir.is_dir())
+            .then(|| tum_poses(&tum, dir, &stems))
+            .transpose()?;
         let mut frames = Vec::with_capacity(stems.len());
         let mut poses = Vec::with_capacity(stems.len());
-        for stem in stems {
-            let pose = pose_dir.join(format!("{stem}.txt"));
-            poses.push(read_pose(&pose)?);
+        for (i, stem) in stems.into_iter().enumerate() {
+            let pose = match &from_tum {
+                Some(tum_poses) => {
+                    poses.push(tum_poses[i]);
+                    tum.clone()
+                }
+                None => {
+                    let pose = pose_dir.join(format!("{stem}.txt"));
+                    poses.push(read_pose(&pose)?);
+                    pose
+                }
+            };
             let colour = if has_colour {
                 let jpg = colour_dir.join(format!("{stem}.jpg"));
                 let png = colour_dir.join(format!("{stem}.png"));
@@ -386,18 +569,18 @@ impl Sequence {
                 .then(|| labels_dir.join(format!("{stem}.png")))
                 .filter(|p| p.is_file());
             frames.push(FrameFiles {
-                depth: depth_dir.join(format!("{stem}.png")),
+                depth: has_depth.then(|| depth_dir.join(format!("{stem}.png"))),
                 stem,
                 pose,
                 colour,
                 labels,
             });
         }
-        let (w, h) =
-            image::image_dimensions(&frames[0].depth).map_err(|e| DatasetError::Image {
-                path: frames[0].depth.clone(),
-                message: e.to_string(),
-            })?;
+        let first = frames[0].main_file().to_path_buf();
+        let (w, h) = image::image_dimensions(&first).map_err(|e| DatasetError::Image {
+            path: first.clone(),
+            message: e.to_string(),
+        })?;
         let k3 = dir.join("intrinsics.txt");
         let k4 = dir.join("intrinsic").join("intrinsic_depth.txt");
         let k_file = [k3, k4].into_iter().find(|p| p.is_file());
@@ -447,14 +630,26 @@ impl Sequence {
         self.frames.is_empty()
     }
 
-    /// Reads frame `i`'s images.
+    /// Whether the frames have depth images (else only colour: fuse them with depth from
+    /// colour).
+    pub fn has_depth(&self) -> bool {
+        self.frames.first().is_some_and(|f| f.depth.is_some())
+    }
+
+    /// Reads frame `i`'s images (a colour-only frame has an empty depth).
     pub fn read_frame(&self, i: usize) -> Result<Frame, DatasetError> {
         let files = &self.frames[i];
         let want = (self.projection.width(), self.projection.height());
-        let (w, h, depth) = read_depth(&files.depth, self.options.depth_scale)?;
-        if (w, h) != want {
-            return Err(image_size_error(&files.depth, (w, h), want));
-        }
+        let depth = match &files.depth {
+            Some(path) => {
+                let (w, h, depth) = read_depth(path, self.options.depth_scale)?;
+                if (w, h) != want {
+                    return Err(image_size_error(path, (w, h), want));
+                }
+                depth
+            }
+            None => Vec::new(),
+        };
         let colour = match &files.colour {
             Some(p) => Some(self.colour_for_depth(p, want)?),
             None => None,
@@ -518,7 +713,8 @@ impl Sequence {
 /// `<camera>/views/<name>`, `<camera>`), or `dir` itself when it is one; sorted.
 pub fn find_sequences(dir: &Path) -> Vec<PathBuf> {
     fn is_sequence(p: &Path) -> bool {
-        p.join("depth").is_dir() && p.join("pose").is_dir()
+        (p.join("depth").is_dir() || p.join("color").is_dir())
+            && (p.join("pose").is_dir() || p.join("trajectory.tum").is_file())
     }
     fn walk(p: &Path, depth: usize, out: &mut Vec<PathBuf>) {
         if is_sequence(p) {

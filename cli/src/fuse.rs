@@ -13,7 +13,8 @@ use panofleet_reconstruction::{FuseOptions, MeshOptions, TsdfConfig, extract_mes
 use panofleet_render::SemanticLabel;
 
 use super::CliError;
-use super::reconstruct::DepthArg;
+use super::reconstruct::{DepthArg, stereo_settings};
+use panofleet_reconstruction::DepthModel;
 
 /// Arguments of `panofleet fuse`.
 #[derive(Args, Debug)]
@@ -30,9 +31,17 @@ pub struct FuseArgs {
     /// Truncation distance, voxels.
     #[arg(long, default_value_t = 3.0)]
     truncation: f32,
-    /// Depth source.
+    /// Depth source (`stereo`: from colour alone; the folder needs no depth/).
     #[arg(long, value_enum, default_value_t = DepthArg::GroundTruth)]
     depth: DepthArg,
+    /// Stereo settings, the fields of `Stereo(...)` in RON, e.g. '(downsample: 2)' (needs
+    /// `--depth stereo`).
+    #[arg(long, value_name = "RON")]
+    stereo: Option<String>,
+    /// Mesh only cubes whose eight corners have more than this weight (observations), to drop
+    /// surfaces seen once.
+    #[arg(long, default_value_t = 0.0)]
+    min_weight: f32,
     /// Carve free space along the rays.
     #[arg(long)]
     carve: bool,
@@ -67,6 +76,12 @@ pub fn run(args: FuseArgs, out: &mut dyn Write) -> Result<(), CliError> {
         &[Input::new("capture folder", &args.folder)],
         args.force,
     )?;
+    if !(args.min_weight >= 0.0 && args.min_weight.is_finite()) {
+        return Err(CliError::Usage(format!(
+            "--min-weight {}: use 0 (every observed cube) or a positive weight, e.g. 2",
+            args.min_weight
+        )));
+    }
     if args.stride == 0 {
         return Err(CliError::Usage("--stride must be at least 1".into()));
     }
@@ -90,7 +105,17 @@ pub fn run(args: FuseArgs, out: &mut dyn Write) -> Result<(), CliError> {
             truncation_voxels: args.truncation,
             max_weight: None,
         },
-        depth: args.depth.model(),
+        depth: match &args.stereo {
+            Some(text) if args.depth == DepthArg::Stereo => {
+                DepthModel::Stereo(stereo_settings(text)?)
+            }
+            Some(_) => {
+                return Err(CliError::Usage(
+                    "--stereo sets stereo's settings; add --depth stereo".into(),
+                ));
+            }
+            None => args.depth.model(),
+        },
         seed: args.seed,
         ignore_labels: ignore,
         stride: args.stride,
@@ -128,7 +153,13 @@ pub fn run(args: FuseArgs, out: &mut dyn Write) -> Result<(), CliError> {
             args.folder.display()
         )));
     }
-    let mesh = extract_mesh(&volume, &MeshOptions::default(), &parallelism);
+    let mesh = extract_mesh(
+        &volume,
+        &MeshOptions {
+            min_weight: args.min_weight,
+        },
+        &parallelism,
+    );
     if mesh.is_empty() {
         return Err(CliError::Usage(format!(
             "{}: {} frames were fused but the map has no surface: no depth value lay within the sensor's range and the volume (all-zero depth, depth beyond the range, or every pixel ignored); nothing was written",
@@ -141,9 +172,10 @@ pub fn run(args: FuseArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let memory = volume.memory();
     outln!(
         out,
-        "fused      {} frames ({:.1} s reading, {:.1} s integrating)",
+        "fused      {} frames ({:.1} s reading, {:.1} s depth, {:.1} s integrating)",
         report.frames,
         report.read_seconds,
+        report.depth_seconds,
         report.integrate_seconds
     );
     outln!(

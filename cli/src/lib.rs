@@ -21,6 +21,7 @@ macro_rules! outln {
 mod bench;
 mod capture;
 mod eval;
+mod eval_depth;
 mod explore;
 mod fuse;
 mod inspect;
@@ -74,6 +75,9 @@ enum Command {
     /// Compare a predicted mesh with a ground-truth mesh: accuracy, completeness, precision,
     /// recall, F-score, Chamfer distance.
     Eval(eval::EvalArgs),
+    /// Depth from colour (multi-view stereo) on a sequence with stored depth, scored against
+    /// it: completeness, AbsRel, RMSE, δ < 1.25, overall and per surface kind.
+    EvalDepth(eval_depth::EvalDepthArgs),
     /// Run (or resume) the thesis's reconstruction study (§3.4: 360° vs perspective, frames
     /// needed, operator removal, ERP vs views vs faces) and write its document with plots.
     ReconStudy(recon_study::ReconStudyArgs),
@@ -217,6 +221,7 @@ fn dispatch(cli: Cli, out: &mut dyn Write) -> Result<(), CliError> {
         Command::Reconstruct(args) => reconstruct::run(args, out),
         Command::Fuse(args) => fuse::run(args, out),
         Command::Eval(args) => eval::run(args, out),
+        Command::EvalDepth(args) => eval_depth::run(args, out),
         Command::ReconStudy(args) => recon_study::run(args, out),
         Command::Explore(args) => explore::run(args, out),
     }

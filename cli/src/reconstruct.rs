@@ -42,6 +42,18 @@ impl DepthArg {
     }
 }
 
+/// The stereo settings of `--stereo '(downsample: 2, hypotheses: 96)'` (the fields of a
+/// scene's `depth: Stereo(...)`; the rest keep their defaults), checked.
+pub fn stereo_settings(text: &str) -> Result<StereoSettings, CliError> {
+    let example = "e.g. --stereo '(downsample: 2, hypotheses: 96)'";
+    let settings: StereoSettings = ron::from_str(text)
+        .map_err(|e| CliError::Usage(format!("--stereo {text:?}: {e}; {example}")))?;
+    settings
+        .validate()
+        .map_err(|e| CliError::Usage(format!("--stereo {text:?}: {e}")))?;
+    Ok(settings)
+}
+
 /// Which images of a 360° camera are fused, on the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum ViewsArg {
@@ -67,6 +79,10 @@ pub struct ReconstructArgs {
     /// Depth source (overrides the scene's).
     #[arg(long, value_enum)]
     depth: Option<DepthArg>,
+    /// Stereo settings, the fields of `Stereo(...)` in RON, e.g. '(downsample: 2)' (sets
+    /// `--depth stereo`).
+    #[arg(long, value_name = "RON")]
+    stereo: Option<String>,
     /// Which images of 360° cameras are fused (overrides the scene's).
     #[arg(long, value_enum)]
     views: Option<ViewsArg>,
@@ -125,6 +141,14 @@ pub fn run(args: ReconstructArgs, out: &mut dyn Write) -> Result<(), CliError> {
         if !(d == DepthArg::Stereo && matches!(mapping.depth, DepthModel::Stereo(_))) {
             mapping.depth = d.model();
         }
+    }
+    if let Some(text) = &args.stereo {
+        if args.depth.is_some_and(|d| d != DepthArg::Stereo) {
+            return Err(CliError::Usage(
+                "--stereo sets stereo's settings; it cannot go with another --depth".into(),
+            ));
+        }
+        mapping.depth = DepthModel::Stereo(stereo_settings(text)?);
     }
     if let Some(v) = args.views {
         mapping.views = match v {

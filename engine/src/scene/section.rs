@@ -10,13 +10,9 @@ use super::error::{display_file, message_and_fix};
 use super::locate::{locate, parse_path};
 use super::{Scene, SceneError};
 
-/// How sections are read and written: as the rest of the scene, `Some` may be left out; and a
-/// variant that holds a settings struct takes the struct's fields directly
-/// (`depth: Stereo(downsample: 4)`, not `Stereo((downsample: 4))`).
+/// How sections are read and written: as the rest of the scene, `Some` may be left out.
 fn options() -> ron::Options {
-    use ron::extensions::Extensions;
-    ron::Options::default()
-        .with_default_extension(Extensions::IMPLICIT_SOME | Extensions::UNWRAP_VARIANT_NEWTYPES)
+    ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
 }
 
 /// The RON value of a section, e.g. `(voxel: 0.04, carve: true)`.

@@ -106,8 +106,11 @@ impl SensorPreset {
     }
 }
 
-/// Where a fusion run takes its depth from.
+/// Where a fusion run takes its depth from. Written `GroundTruth`, `Sensor(KinectV1)` or
+/// `Stereo(downsample: 2, hypotheses: 96)` — stereo's settings as the variant's own fields,
+/// each optional (in RON and JSON alike).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(from = "DepthModelForm", into = "DepthModelForm")]
 pub enum DepthModel {
     /// The renderer's (or dataset's) depth as it is.
     #[default]
@@ -118,6 +121,75 @@ pub enum DepthModel {
     /// ([`crate::stereo`]); the image's own depth is never read.
     Stereo(StereoSettings),
 }
+
+/// The written form of [`DepthModel`] for the settings fields `$field: $ty` of
+/// [`StereoSettings`] (every one must be listed: the conversion builds the struct from them).
+macro_rules! depth_model_form {
+    ($($field:ident: $ty:ty),* $(,)?) => {
+        /// The written form of [`DepthModel`]: stereo's settings as the variant's own fields,
+        /// a field left out keeping its default.
+        #[derive(Clone, Copy, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        enum DepthModelForm {
+            GroundTruth,
+            Sensor(SensorPreset),
+            Stereo {
+                $(
+                    #[serde(default, skip_serializing_if = "Option::is_none")]
+                    $field: Option<$ty>,
+                )*
+            },
+        }
+
+        impl From<DepthModelForm> for DepthModel {
+            fn from(form: DepthModelForm) -> Self {
+                match form {
+                    DepthModelForm::GroundTruth => DepthModel::GroundTruth,
+                    DepthModelForm::Sensor(p) => DepthModel::Sensor(p),
+                    DepthModelForm::Stereo { $($field),* } => {
+                        let d = StereoSettings::default();
+                        DepthModel::Stereo(StereoSettings {
+                            $($field: $field.unwrap_or(d.$field)),*
+                        })
+                    }
+                }
+            }
+        }
+
+        impl From<DepthModel> for DepthModelForm {
+            fn from(model: DepthModel) -> Self {
+                match model {
+                    DepthModel::GroundTruth => DepthModelForm::GroundTruth,
+                    DepthModel::Sensor(p) => DepthModelForm::Sensor(p),
+                    DepthModel::Stereo(s) => DepthModelForm::Stereo {
+                        $($field: Some(s.$field)),*
+                    },
+                }
+            }
+        }
+    };
+}
+
+depth_model_form!(
+    hypotheses: u32,
+    min_depth: f32,
+    max_depth: f32,
+    window: u32,
+    neighbours: u32,
+    baseline: f32,
+    min_baseline: f32,
+    max_baseline: f32,
+    max_axis_angle_deg: f32,
+    smoothness_small: f32,
+    smoothness_large: f32,
+    uniqueness: f32,
+    min_texture: f32,
+    consistent_partners: u32,
+    consistency_tolerance: f32,
+    min_parallax_deg: f32,
+    downsample: u32,
+    refine_hypotheses: u32,
+);
 
 impl DepthModel {
     /// A short name for messages and tables.

@@ -14,7 +14,9 @@
 //! | [`integrate`] | projective TSDF update, allocation, free-space carving |
 //! | [`marching_cubes`] | watertight, incremental marching cubes over blocks |
 //! | [`mesh`] | the one mesh type and point clouds, PLY write and read |
-//! | [`depth`] | depth sources: ground truth, Kinect v1 noise, the estimator hook |
+//! | [`depth`] | depth sources: ground truth, Kinect v1 noise, stereo, the estimator hook |
+//! | [`stereo`] | depth from colour: the sphere sweep (ERP) and the plane sweep (pinhole), one method |
+//! | [`depth_eval`] | estimated depth against the truth: completeness, AbsRel, RMSE, δ < 1.25, per surface kind |
 //! | [`pose_drift`] | pose sources: ground truth, random-walk drift |
 //! | [`ground_truth`] | the static scene's surfaces as the mesh and points maps are scored against |
 //! | [`evaluation`] | accuracy, completeness, precision, recall, F-score, Chamfer; visibility culling |
@@ -24,6 +26,7 @@
 
 pub mod capture;
 pub mod depth;
+pub mod depth_eval;
 pub mod evaluation;
 pub mod frame;
 pub mod fusion;

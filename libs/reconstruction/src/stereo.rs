@@ -26,7 +26,9 @@
 //!    best cost at most `1 − uniqueness` of the best cost more than one hypothesis away) and is
 //!    consistent with the partners' own depths: reprojected into each partner that has a
 //!    depth there, it must agree within `consistency_tolerance` (relative) in at least
-//!    `consistent_partners` of them. The confidence handed to fusion is the share of partners
+//!    `consistent_partners` of them, and is triangulated from a wide enough angle (the
+//!    parallax to some partner at least `min_parallax_deg`: near the direction of travel no
+//!    baseline tells depths apart). The confidence handed to fusion is the share of partners
 //!    that agree.
 //!
 //! Only colour and poses are read: never the renderer's depth. [`StereoDepth`] is a
@@ -45,8 +47,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::depth::{DepthError, DepthEstimator, EstimatedDepth};
 use crate::frame::{FrameKey, PosedImage, Projection, WorldToCamera};
+use crate::integrate::fast_atan2;
 
-/// How many earlier frames of a stream are kept as candidate partners.
+/// How many earlier frames of a stream are kept as candidate partners (a frame is kept only
+/// when it lies at least half the shortest baseline from the last one kept, or looks another
+/// way).
 const HISTORY: usize = 32;
 
 /// Settings of the stereo depth source. Written in a scene's `mapping` entry as
@@ -86,8 +91,14 @@ pub struct StereoSettings {
     pub consistent_partners: u32,
     /// Relative depth difference within which a partner agrees.
     pub consistency_tolerance: f32,
+    /// Least angle between the rays from the reference and from a partner to the point,
+    /// degrees, for its depth to be kept (COLMAP's minimum triangulation angle).
+    pub min_parallax_deg: f32,
     /// The frames are swept at 1/`downsample` of their resolution (box-averaged).
     pub downsample: u32,
+    /// Depths tried when refining the sweep at twice its resolution (1/(`downsample`/2)),
+    /// within one sweep step either way; 0: no refinement (nor with `downsample` 1).
+    pub refine_hypotheses: u32,
 }
 
 impl Default for StereoSettings {
@@ -98,17 +109,19 @@ impl Default for StereoSettings {
             max_depth: 12.0,
             window: 2,
             neighbours: 2,
-            baseline: 0.25,
+            baseline: 0.4,
             min_baseline: 0.08,
-            max_baseline: 1.0,
+            max_baseline: 1.2,
             max_axis_angle_deg: 30.0,
             smoothness_small: 0.05,
             smoothness_large: 0.6,
             uniqueness: 0.05,
             min_texture: 0.004,
-            consistent_partners: 1,
-            consistency_tolerance: 0.05,
+            consistent_partners: 2,
+            consistency_tolerance: 0.03,
+            min_parallax_deg: 1.0,
             downsample: 4,
+            refine_hypotheses: 7,
         }
     }
 }
@@ -118,7 +131,7 @@ impl StereoSettings {
     pub fn validate(&self) -> Result<(), String> {
         let s = self;
         let unit = |v: f32| (0.0..=1.0).contains(&v);
-        let checks: [(&str, bool, &str); 16] = [
+        let checks: [(&str, bool, &str); 18] = [
             (
                 "hypotheses",
                 (3..=1024).contains(&s.hypotheses),
@@ -178,7 +191,18 @@ impl StereoSettings {
                 s.consistency_tolerance > 0.0 && s.consistency_tolerance <= 1.0,
                 "above 0 and at most 1",
             ),
+            (
+                "min_parallax_deg",
+                (0.0..=45.0).contains(&s.min_parallax_deg),
+                "0 to 45",
+            ),
             ("downsample", (1..=16).contains(&s.downsample), "1 to 16"),
+            (
+                "refine_hypotheses",
+                s.refine_hypotheses == 0
+                    || (s.refine_hypotheses % 2 == 1 && (3..=63).contains(&s.refine_hypotheses)),
+                "0 (no refinement) or odd, 3 to 63",
+            ),
         ];
         for (field, ok, range) in checks {
             if !ok {
@@ -210,6 +234,36 @@ fn swept_projection(projection: &Projection, s: usize) -> Projection {
     }
 }
 
+/// Where camera-frame point `q` appears in `projection` (column, row), `None` behind a
+/// pinhole: [`Projection::project`] with the polynomial arctangent of the integrator (to
+/// 1e-5 rad, far below a swept pixel), plain arithmetic the same on every thread.
+#[inline]
+fn project(projection: &Projection, q: Vec3) -> Option<(f32, f32)> {
+    match projection {
+        Projection::Equirectangular { width, height } => {
+            let horizontal = (q.x * q.x + q.z * q.z).sqrt();
+            // NaN fails the comparison too.
+            if !(horizontal * horizontal + q.y * q.y > 0.0) {
+                return None;
+            }
+            let lon = fast_atan2(q.x, q.z);
+            let lat = fast_atan2(-q.y, horizontal);
+            Some((
+                (lon * std::f32::consts::FRAC_1_PI * 0.5 + 0.5) * *width as f32 - 0.5,
+                (-lat * std::f32::consts::FRAC_1_PI + 0.5) * *height as f32 - 0.5,
+            ))
+        }
+        pinhole => pinhole.project(q).map(|(c, r, _)| (c, r)),
+    }
+}
+
+/// ⌊x⌋ for the sampler's coordinates (`f32::floor` is a libm call without SSE 4.1).
+#[inline]
+fn floor(x: f32) -> f32 {
+    let i = x as i32 as f32;
+    if i > x { i - 1.0 } else { i }
+}
+
 /// A frame as the sweep keeps it: grey levels at the swept resolution, its pose, and the depth
 /// estimated for it (before the consistency check; empty until estimated).
 #[derive(Clone, Debug)]
@@ -222,6 +276,8 @@ struct SweptFrame {
     axis: Vec3,
     to_camera: WorldToCamera,
     depth: Vec<f32>,
+    /// The same frame at the refinement's resolution, when the sweep is refined.
+    finer: Option<Box<SweptFrame>>,
 }
 
 impl SweptFrame {
@@ -255,6 +311,7 @@ impl SweptFrame {
             axis: to_camera.camera_to_world * Vec3::Z,
             to_camera,
             depth: Vec::new(),
+            finer: None,
         }
     }
 
@@ -272,7 +329,7 @@ impl SweptFrame {
         {
             return None;
         }
-        let (c0, r0) = (col.floor(), row.floor());
+        let (c0, r0) = (floor(col), floor(row));
         let (fc, fr) = (col - c0, row - r0);
         let (c0, r0) = (c0 as i64, r0 as i64);
         let at = |c: i64, r: i64| {
@@ -459,19 +516,23 @@ fn aggregate(
     total
 }
 
-/// Keeps a depth only where at least `required` partners, reprojected, agree with it within
-/// `tolerance` (relative); returns the share of partners that agree per pixel (0 where the
-/// depth was dropped, 1 everywhere when `required` is 0: no check). Partners without a depth
-/// at the point neither agree nor disagree.
+/// Keeps a depth only where the point is triangulated from a wide enough angle (the
+/// largest parallax between the reference's and a partner's ray to it is at least
+/// `min_parallax_deg`: near the direction of travel no baseline tells depths apart) and at
+/// least `consistent_partners` partners, reprojected, agree with it within
+/// `consistency_tolerance` (relative); returns the share of partners that agree per pixel (0
+/// where the depth was dropped, 1 for every kept depth when no agreement is required).
+/// Partners without a depth at the point neither agree nor disagree.
 fn consistency(
     reference: &SweptFrame,
     depth: &mut [f32],
     partners: &[&SweptFrame],
-    required: u32,
-    tolerance: f32,
+    settings: &StereoSettings,
 ) -> Vec<f32> {
     let w = reference.width;
     let to_world = reference.to_camera.camera_to_world;
+    let (required, tolerance) = (settings.consistent_partners, settings.consistency_tolerance);
+    let min_parallax = settings.min_parallax_deg.to_radians().cos();
     depth
         .iter_mut()
         .enumerate()
@@ -479,10 +540,14 @@ fn consistency(
             if !(*d > 0.0) {
                 return 0.0;
             }
-            let ray = reference.projection.ray((i % w) as f32, (i / w) as f32);
-            let point = reference.centre + to_world * ray * *d;
+            let ray = to_world * reference.projection.ray((i % w) as f32, (i / w) as f32);
+            let point = reference.centre + ray * *d;
+            let from_reference = ray.normalize();
             let mut agree = 0u32;
+            let mut wide = false;
             for p in partners {
+                let from_partner = (point - p.centre).normalize();
+                wide |= from_reference.dot(from_partner) <= min_parallax;
                 let Some((col, row, expected)) = p.projection.project(p.to_camera.apply(point))
                 else {
                     continue;
@@ -493,16 +558,182 @@ fn consistency(
                     agree += 1;
                 }
             }
-            if required == 0 {
-                1.0
-            } else if agree < required {
+            if !wide || agree < required {
                 *d = 0.0;
                 0.0
+            } else if required == 0 {
+                1.0
             } else {
                 agree as f32 / partners.len() as f32
             }
         })
         .collect()
+}
+
+/// The depth at which each reference pixel is matched in one pass.
+enum Depths<'a> {
+    /// One depth for every pixel (a sweep hypothesis).
+    Uniform(f32),
+    /// A depth per pixel (0: skip the pixel).
+    PerPixel(&'a [f32]),
+}
+
+/// A reference frame prepared for matching against its partners: each partner's view of the
+/// reference's rays (the point at depth t is a + b·t in the partner's camera frame), the
+/// reference's window means and variances, and scratch buffers, so a pass allocates little.
+struct Matcher<'a> {
+    reference: &'a SweptFrame,
+    partners: &'a [&'a SweptFrame],
+    views: Vec<(Vec3, Vec<Vec3>)>,
+    half: usize,
+    i_mean: Vec<f32>,
+    i_var: Vec<f32>,
+    /// Per row: the window's row sums of the warped partner j, of j² and of i·j, side by
+    /// side (3 × width).
+    across: Vec<f32>,
+    seen: Vec<bool>,
+}
+
+impl<'a> Matcher<'a> {
+    fn new(
+        reference: &'a SweptFrame,
+        partners: &'a [&'a SweptFrame],
+        half: usize,
+        par: &Parallelism,
+    ) -> Self {
+        let (w, h) = (reference.width, reference.height);
+        let n = w * h;
+        let to_world = reference.to_camera.camera_to_world;
+        let rays: Vec<Vec3> = (0..n)
+            .map(|i| to_world * reference.projection.ray((i % w) as f32, (i / w) as f32))
+            .collect();
+        let views = partners
+            .iter()
+            .map(|p| {
+                let a = p.to_camera.apply(reference.centre);
+                let b = rays.iter().map(|r| p.to_camera.rotation * *r).collect();
+                (a, b)
+            })
+            .collect();
+        let mut window = BoxMean::new(w, h, half, reference.wraps());
+        let mut i_mean = vec![0.0f32; n];
+        window.apply(&reference.grey, &mut i_mean, par);
+        let product: Vec<f32> = reference.grey.iter().map(|v| v * v).collect();
+        let mut i_var = vec![0.0f32; n];
+        window.apply(&product, &mut i_var, par);
+        for (v, m) in i_var.iter_mut().zip(&i_mean) {
+            *v = (*v - m * m).max(0.0);
+        }
+        Self {
+            reference,
+            partners,
+            views,
+            half,
+            i_mean,
+            i_var,
+            across: vec![0.0; 3 * n],
+            seen: vec![false; n],
+        }
+    }
+
+    /// Sets `score` to the sum over partners of the ZNCC of each pixel's window against the
+    /// partner warped at `depths`, and `count` to the partners that see the pixel's point.
+    fn score(
+        &mut self,
+        depths: Depths<'_>,
+        score: &mut [f32],
+        count: &mut [u8],
+        par: &Parallelism,
+    ) {
+        let reference = self.reference;
+        let (w, h) = (reference.width, reference.height);
+        let (half, wrap) = (self.half, reference.wraps());
+        let grey = &reference.grey;
+        score.fill(0.0);
+        count.fill(0);
+        for ((a, b), partner) in self.views.iter().zip(self.partners) {
+            par.for_each_chunk_pair_mut(
+                &mut self.across,
+                3 * w,
+                &mut self.seen,
+                w,
+                |r, sums, seen_row| {
+                    let mut warped = vec![0.0f32; w];
+                    for (c, (out, ok)) in warped.iter_mut().zip(seen_row.iter_mut()).enumerate() {
+                        let t = match depths {
+                            Depths::Uniform(t) => t,
+                            Depths::PerPixel(d) => d[r * w + c],
+                        };
+                        let v = if t > 0.0 {
+                            project(&partner.projection, *a + b[r * w + c] * t)
+                                .and_then(|(col, rw)| partner.sample(col, rw))
+                        } else {
+                            None
+                        };
+                        *out = v.unwrap_or(0.0);
+                        *ok = v.is_some();
+                    }
+                    let line = &grey[r * w..(r + 1) * w];
+                    let (sum_j, rest) = sums.split_at_mut(w);
+                    let (sum_jj, sum_ij) = rest.split_at_mut(w);
+                    for c in 0..w {
+                        let (mut j1, mut j2, mut ij) = (0.0f32, 0.0f32, 0.0f32);
+                        let mut add = |cc: usize| {
+                            let j = warped[cc];
+                            j1 += j;
+                            j2 += j * j;
+                            ij += line[cc] * j;
+                        };
+                        if wrap {
+                            for t in 0..=2 * half {
+                                add((c + w * (half + 1) + t - half) % w);
+                            }
+                        } else {
+                            for cc in c.saturating_sub(half)..=(c + half).min(w - 1) {
+                                add(cc);
+                            }
+                        }
+                        (sum_j[c], sum_jj[c], sum_ij[c]) = (j1, j2, ij);
+                    }
+                },
+            );
+            let (across, seen) = (&self.across, &self.seen);
+            let (i_mean, i_var) = (&self.i_mean, &self.i_var);
+            par.for_each_chunk_pair_mut(score, w, count, w, |r, score_row, count_row| {
+                let lo = r.saturating_sub(half);
+                let hi = (r + half).min(h - 1);
+                let rows = (hi - lo + 1) as f32;
+                for c in 0..w {
+                    let p = r * w + c;
+                    if !seen[p] {
+                        continue;
+                    }
+                    let cols = if wrap {
+                        (2 * half + 1) as f32
+                    } else {
+                        ((c + half).min(w - 1) - c.saturating_sub(half) + 1) as f32
+                    };
+                    let (mut j1, mut j2, mut ij) = (0.0f32, 0.0f32, 0.0f32);
+                    for rr in lo..=hi {
+                        let base = rr * 3 * w + c;
+                        j1 += across[base];
+                        j2 += across[base + w];
+                        ij += across[base + 2 * w];
+                    }
+                    let inv = 1.0 / (rows * cols);
+                    let (j_mean, jj, ij) = (j1 * inv, j2 * inv, ij * inv);
+                    let jv = (jj - j_mean * j_mean).max(0.0);
+                    let denom = (i_var[p] * jv).sqrt();
+                    score_row[c] += if denom > 1e-9 {
+                        (ij - i_mean[p] * j_mean) / denom
+                    } else {
+                        -1.0
+                    };
+                    count_row[c] += 1;
+                }
+            });
+        }
+    }
 }
 
 /// Multi-view stereo as a depth source of the fusion front door (see the module
@@ -571,7 +802,7 @@ impl StereoDepth {
     }
 
     /// The matching cost volume of `reference` against `partners` (pixel-major,
-    /// `hypotheses` a pixel) and the reference's window deviation per pixel.
+    /// `hypotheses` a pixel).
     fn cost_volume(
         &self,
         reference: &SweptFrame,
@@ -579,90 +810,99 @@ impl StereoDepth {
         par: &Parallelism,
     ) -> Vec<f32> {
         let s = &self.settings;
-        let (w, h) = (reference.width, reference.height);
-        let n = w * h;
+        let (w, n) = (reference.width, reference.grey.len());
         let d = s.hypotheses as usize;
-        // World rays of the reference's pixels, and each partner's view of them: the point at
-        // depth t is a + b·t in the partner's camera frame.
-        let to_world = reference.to_camera.camera_to_world;
-        let rays: Vec<Vec3> = (0..n)
-            .map(|i| to_world * reference.projection.ray((i % w) as f32, (i / w) as f32))
-            .collect();
-        let views: Vec<(Vec3, Vec<Vec3>)> = partners
-            .iter()
-            .map(|p| {
-                let a = p.to_camera.apply(reference.centre);
-                let b = rays.iter().map(|r| p.to_camera.rotation * *r).collect();
-                (a, b)
-            })
-            .collect();
-        drop(rays);
-        let mut window = BoxMean::new(w, h, s.window as usize, reference.wraps());
-        let mut i_mean = vec![0.0f32; n];
-        window.apply(&reference.grey, &mut i_mean, par);
-        let mut product: Vec<f32> = reference.grey.iter().map(|v| v * v).collect();
-        let mut i_var = vec![0.0f32; n];
-        window.apply(&product, &mut i_var, par);
-        for (v, m) in i_var.iter_mut().zip(&i_mean) {
-            *v = (*v - m * m).max(0.0);
-        }
+        let mut matcher = Matcher::new(reference, partners, s.window as usize, par);
         let min_var = s.min_texture * s.min_texture;
         let (inv_near, inv_far) = (1.0 / s.min_depth, 1.0 / s.max_depth);
         let step = (inv_near - inv_far) / (d - 1) as f32;
         let mut cost = vec![0.0f32; n * d];
-        let mut warped = vec![0.0f32; n];
-        let mut seen = vec![false; n];
-        let (mut j_mean, mut jj, mut ij) = (vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
         let mut score = vec![0.0f32; n];
         let mut count = vec![0u8; n];
         for k in 0..d {
             let depth = 1.0 / (inv_far + step * k as f32);
-            score.fill(0.0);
-            count.fill(0);
-            for ((a, b), partner) in views.iter().zip(partners) {
-                par.for_each_chunk_pair_mut(&mut warped, w, &mut seen, w, |r, row, seen_row| {
-                    for (c, (out, ok)) in row.iter_mut().zip(seen_row.iter_mut()).enumerate() {
-                        let q = *a + b[r * w + c] * depth;
-                        let v = partner
-                            .projection
-                            .project(q)
-                            .and_then(|(col, rw, _)| partner.sample(col, rw));
-                        *out = v.unwrap_or(0.0);
-                        *ok = v.is_some();
-                    }
-                });
-                window.apply(&warped, &mut j_mean, par);
-                for (o, j) in product.iter_mut().zip(&warped) {
-                    *o = j * j;
-                }
-                window.apply(&product, &mut jj, par);
-                for ((o, j), i) in product.iter_mut().zip(&warped).zip(&reference.grey) {
-                    *o = i * j;
-                }
-                window.apply(&product, &mut ij, par);
-                for p in 0..n {
-                    if !seen[p] {
-                        continue;
-                    }
-                    let jv = (jj[p] - j_mean[p] * j_mean[p]).max(0.0);
-                    let denom = (i_var[p] * jv).sqrt();
-                    score[p] += if denom > 1e-9 {
-                        (ij[p] - i_mean[p] * j_mean[p]) / denom
+            matcher.score(Depths::Uniform(depth), &mut score, &mut count, par);
+            let (score, count, i_var) = (&score, &count, &matcher.i_var);
+            par.for_each_chunk_mut(&mut cost, w * d, |r, row| {
+                for c in 0..w {
+                    let p = r * w + c;
+                    row[c * d + k] = if i_var[p] < min_var || count[p] == 0 {
+                        1.0
                     } else {
-                        -1.0
+                        1.0 - score[p] / count[p] as f32
                     };
-                    count[p] += 1;
                 }
-            }
-            for p in 0..n {
-                cost[p * d + k] = if i_var[p] < min_var || count[p] == 0 {
-                    1.0
-                } else {
-                    1.0 - score[p] / count[p] as f32
-                };
-            }
+            });
         }
         cost
+    }
+
+    /// Refines `coarse` (inverse depths at `reference`'s resolution, 0 = none) within one
+    /// coarse step either way: `refine_hypotheses` offsets, each pixel's window warped at its
+    /// own neighbours' depths plus the offset (so slanted surfaces keep their slant), the best
+    /// mean ZNCC over the partners refined by a parabola. A pixel whose best lies at the band's
+    /// edge keeps its coarse depth. Returns depths (0 = none).
+    fn refine(
+        &self,
+        reference: &SweptFrame,
+        partners: &[&SweptFrame],
+        coarse: &[f32],
+        band: f32,
+        par: &Parallelism,
+    ) -> Vec<f32> {
+        let s = &self.settings;
+        let n = reference.grey.len();
+        let m = s.refine_hypotheses as usize;
+        let mid = (m - 1) / 2;
+        let offset = |j: f32| (j - mid as f32) * band / mid as f32;
+        let mut matcher = Matcher::new(reference, partners, s.window as usize, par);
+        let mut scores = vec![f32::NEG_INFINITY; m * n];
+        let mut depth = vec![0.0f32; n];
+        let mut score = vec![0.0f32; n];
+        let mut count = vec![0u8; n];
+        for j in 0..m {
+            let o = offset(j as f32);
+            for (t, inv) in depth.iter_mut().zip(coarse) {
+                let v = inv + o;
+                *t = if *inv > 0.0 && v > 0.0 { 1.0 / v } else { 0.0 };
+            }
+            matcher.score(Depths::PerPixel(&depth), &mut score, &mut count, par);
+            for ((out, sc), ct) in scores[j * n..(j + 1) * n]
+                .iter_mut()
+                .zip(&score)
+                .zip(&count)
+            {
+                if *ct > 0 {
+                    *out = sc / *ct as f32;
+                }
+            }
+        }
+        (0..n)
+            .map(|p| {
+                if !(coarse[p] > 0.0) {
+                    return 0.0;
+                }
+                let at = |j: usize| scores[j * n + p];
+                let (mut best, mut value) = (mid, at(mid));
+                for j in 0..m {
+                    if at(j) > value {
+                        (best, value) = (j, at(j));
+                    }
+                }
+                if !value.is_finite() || best == 0 || best + 1 == m {
+                    return 1.0 / coarse[p];
+                }
+                let (l, c, r) = (at(best - 1), value, at(best + 1));
+                let curvature = l - 2.0 * c + r;
+                let shift = if curvature < 0.0 {
+                    (0.5 * (l - r) / curvature).clamp(-0.5, 0.5)
+                } else {
+                    0.0
+                };
+                let inv = coarse[p] + offset(best as f32 + shift);
+                if inv > 0.0 { 1.0 / inv } else { 0.0 }
+            })
+            .collect()
     }
 
     /// The depth of every pixel of `reference` (at the swept resolution, 0 = none) from
@@ -750,6 +990,10 @@ impl DepthEstimator for StereoDepth {
             });
         }
         let mut frame = SweptFrame::of(image, colour, s);
+        let fine_factor = s / 2;
+        if self.settings.refine_hypotheses > 0 && fine_factor >= 1 {
+            frame.finer = Some(Box::new(SweptFrame::of(image, colour, fine_factor)));
+        }
         let empty = VecDeque::new();
         let history = self.history.get(&key.stream).unwrap_or(&empty);
         let partners = self.partners(&frame, history);
@@ -757,28 +1001,64 @@ impl DepthEstimator for StereoDepth {
         let mut weight = vec![0.0f32; width * height];
         if !partners.is_empty() {
             let raw = self.sweep(&frame, &partners, parallelism);
-            let mut kept = raw.clone();
-            let confidence = consistency(
-                &frame,
-                &mut kept,
-                &partners,
-                self.settings.consistent_partners,
-                self.settings.consistency_tolerance,
-            );
+            let fine_partners: Vec<&SweptFrame> =
+                partners.iter().filter_map(|p| p.finer.as_deref()).collect();
+            let (out, factor, kept, confidence) = match frame.finer.as_deref() {
+                Some(fine) if fine_partners.len() == partners.len() => {
+                    let (cw, fw) = (frame.width, fine.width);
+                    let coarse: Vec<f32> = (0..fine.grey.len())
+                        .map(|i| {
+                            let (r, c) = ((i / fw) * fine_factor / s, (i % fw) * fine_factor / s);
+                            let d = if r < frame.height && c < cw {
+                                raw[r * cw + c]
+                            } else {
+                                0.0
+                            };
+                            if d > 0.0 { 1.0 / d } else { 0.0 }
+                        })
+                        .collect();
+                    let st = &self.settings;
+                    let band =
+                        (1.0 / st.min_depth - 1.0 / st.max_depth) / (st.hypotheses - 1) as f32;
+                    let refined = self.refine(fine, &fine_partners, &coarse, band, parallelism);
+                    let mut kept = refined.clone();
+                    let confidence = consistency(fine, &mut kept, &fine_partners, st);
+                    (Some(refined), fine_factor, kept, confidence)
+                }
+                _ => {
+                    let mut kept = raw.clone();
+                    let confidence = consistency(&frame, &mut kept, &partners, &self.settings);
+                    (None, s, kept, confidence)
+                }
+            };
             frame.depth = raw;
-            let gw = frame.width;
+            let (gw, gh) = match (&out, frame.finer.as_deref()) {
+                (Some(_), Some(fine)) => (fine.width, fine.height),
+                _ => (frame.width, frame.height),
+            };
+            if let (Some(refined), Some(fine)) = (out, frame.finer.as_deref_mut()) {
+                fine.depth = refined;
+            }
             for (i, (d, c)) in depth.iter_mut().zip(weight.iter_mut()).enumerate() {
-                let (r, col) = ((i / width) / s, (i % width) / s);
-                if r < frame.height && col < gw {
+                let (r, col) = ((i / width) / factor, (i % width) / factor);
+                if r < gh && col < gw {
                     *d = kept[r * gw + col];
                     *c = confidence[r * gw + col];
                 }
             }
         }
+        // Frames closer than half the shortest baseline to the last one kept add nothing a
+        // partner needs; skipping them stretches the history over a longer path.
         let history = self.history.entry(key.stream).or_default();
-        history.push_back(frame);
-        if history.len() > HISTORY {
-            history.pop_front();
+        let spaced = history.back().is_none_or(|last| {
+            (last.centre - frame.centre).length() >= 0.5 * self.settings.min_baseline
+                || last.axis.dot(frame.axis) < 0.9
+        });
+        if spaced {
+            history.push_back(frame);
+            if history.len() > HISTORY {
+                history.pop_front();
+            }
         }
         Ok(Some(EstimatedDepth {
             depth,
@@ -1035,7 +1315,13 @@ mod tests {
         let mut depth = truth.clone();
         let planted = 16 * 64 + 20;
         depth[planted] *= 0.7;
-        let weight = consistency(&reference, &mut depth, &[&a, &b], 1, 0.05);
+        let settings = StereoSettings {
+            min_parallax_deg: 0.0,
+            consistent_partners: 1,
+            consistency_tolerance: 0.05,
+            ..StereoSettings::default()
+        };
+        let weight = consistency(&reference, &mut depth, &[&a, &b], &settings);
         assert_eq!(depth[planted], 0.0, "the outlier is dropped");
         let kept = depth.iter().filter(|d| **d > 0.0).count();
         assert!(kept * 10 > depth.len() * 9, "the true depths stay: {kept}");

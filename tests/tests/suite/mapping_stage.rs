@@ -200,3 +200,29 @@ fn bad_mapping_values_are_located_errors() {
         "{e}"
     );
 }
+
+#[test]
+fn stereo_is_written_with_its_fields_and_round_trips() {
+    use panofleet::reconstruction::DepthModel;
+    use panofleet::reconstruction::stereo::StereoSettings;
+    let two = StereoSettings {
+        downsample: 2,
+        ..StereoSettings::default()
+    };
+    for (text, want) in [
+        ("(depth: Stereo())", StereoSettings::default()),
+        ("(depth: Stereo(downsample: 2))", two),
+    ] {
+        let mut scene = Scene::from_ron(&scene(text), None).unwrap();
+        let spec = panofleet::mapping::spec::mapping_spec(&scene)
+            .unwrap()
+            .unwrap();
+        assert_eq!(spec.depth, DepthModel::Stereo(want), "{text}");
+        // A command-line override is written back into the scene and read again.
+        scene.mapping = Some(panofleet::engine::scene::PluginSection::of(&spec));
+        let again = panofleet::mapping::spec::mapping_spec(&scene)
+            .unwrap()
+            .unwrap();
+        assert_eq!(again, spec);
+    }
+}

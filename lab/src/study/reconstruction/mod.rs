@@ -424,7 +424,9 @@ fn fuse(
             };
             let done = fusion
                 .fuse(&mut map, &PosedImage::of_frame(&frame), key, parallelism)
-                .map_err(|e| StudyError::Eval(format!("{}: {e}", seq.frames[k].depth.display())))?;
+                .map_err(|e| {
+                    StudyError::Eval(format!("{}: {e}", seq.frames[k].main_file().display()))
+                })?;
             seconds += done.integrate_seconds;
             fused += 1;
         }

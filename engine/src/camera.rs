@@ -38,7 +38,8 @@ impl Default for Camera360 {
     }
 }
 
-/// A level pinhole camera with square pixels and the principal point at the image centre.
+/// A pinhole camera with square pixels and the principal point at the image centre: level,
+/// or sweeping its heading and pitch as a person scans a room with a phone.
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
 pub struct PerspectiveCamera {
     /// Horizontal field of view, radians (72° like the thesis's phone camera by default).
@@ -47,6 +48,8 @@ pub struct PerspectiveCamera {
     pub width: u32,
     /// Height, pixels.
     pub height: u32,
+    /// The heading and pitch sweep, if the camera scans (else it stays level).
+    pub scan: Option<CameraScan>,
 }
 
 impl Default for PerspectiveCamera {
@@ -55,7 +58,39 @@ impl Default for PerspectiveCamera {
             fov_h: 72f32.to_radians(),
             width: 640,
             height: 480,
+            scan: None,
         }
+    }
+}
+
+/// How a hand-held camera sweeps while its carrier moves: the heading swings
+/// `yaw_amplitude` either way of the carrier's facing, and the pitch between `pitch_min` and
+/// `pitch_max`, each as a sine of its own period (the two periods differ, so the sweep
+/// covers the whole band over a walk).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraScan {
+    /// Largest heading offset either way, radians.
+    pub yaw_amplitude: f32,
+    /// Lowest pitch, radians (negative looks down).
+    pub pitch_min: f32,
+    /// Highest pitch, radians.
+    pub pitch_max: f32,
+    /// Period of the heading swing, seconds.
+    pub yaw_period_s: f64,
+    /// Period of the pitch swing, seconds.
+    pub pitch_period_s: f64,
+}
+
+impl CameraScan {
+    /// The (yaw, pitch) offsets at simulated time `seconds`, radians; the yaw in the views'
+    /// convention (clockwise, +π/2 looks right), the pitch positive up.
+    pub fn at(&self, seconds: f64) -> (f32, f32) {
+        let tau = std::f64::consts::TAU;
+        let yaw = self.yaw_amplitude as f64 * (tau * seconds / self.yaw_period_s).sin();
+        let mid = 0.5 * (self.pitch_min + self.pitch_max) as f64;
+        let half = 0.5 * (self.pitch_max - self.pitch_min) as f64;
+        let pitch = mid + half * (tau * seconds / self.pitch_period_s).sin();
+        (yaw as f32, pitch as f32)
     }
 }
 

@@ -24,7 +24,7 @@ use bevy_ecs::prelude::*;
 use glam::{DVec2, Vec2};
 use panofleet_engine::camera::{
     Camera360, CameraId, CameraName, CameraOperator, CameraPlacement, CaptureSchedule,
-    CaptureState, OrbitPath, PerspectiveCamera,
+    CaptureState, OrbitPath, PerspectiveCamera, ViewSpec,
 };
 use panofleet_engine::components::Material;
 use panofleet_engine::motion::MotionSegment;
@@ -32,8 +32,9 @@ use panofleet_engine::prelude::*;
 use panofleet_engine::rng::stream;
 use panofleet_render::material::surface_of;
 use panofleet_render::{
-    CameraPose, Footprint, PinholeIntrinsics, RenderContext, SamplingMapCache, SceneGeometry,
-    SemanticLabel, Shader, Solid, Surface, TextureLibrary, render_erp, render_pinhole,
+    CameraPose, Footprint, PinholeIntrinsics, RenderContext, SamplingMap, SamplingMapCache,
+    SceneGeometry, SemanticLabel, Shader, Solid, Surface, TextureLibrary, render_erp,
+    render_pinhole,
 };
 use rand::Rng;
 use spec::{camera_specs, resolve_cameras};
@@ -364,18 +365,53 @@ pub fn capture_frames(
             }
             frame.image = image;
         } else if let Some(cam) = pinhole {
-            let k = PinholeIntrinsics::from_fov(
-                cam.width,
-                cam.height,
-                cam.fov_h as f64,
-                cam.fov_v() as f64,
-            );
-            frame.kind = FrameKind::Pinhole(k);
-            frame.image = render.then(|| render_pinhole(&ctx, &placement, &k));
+            match cam.scan {
+                None => {
+                    let k = PinholeIntrinsics::from_fov(
+                        cam.width,
+                        cam.height,
+                        cam.fov_h as f64,
+                        cam.fov_v() as f64,
+                    );
+                    frame.kind = FrameKind::Pinhole(k);
+                    frame.image = render.then(|| render_pinhole(&ctx, &placement, &k));
+                }
+                Some(scan) => {
+                    // A scanning camera is not level, and the renderer traces level columns:
+                    // its picture is cut from an ERP rendered at the same spot, at the
+                    // camera's own angular resolution.
+                    let (yaw, pitch) = scan.at(p.time_ns as f64 * 1e-9);
+                    let view = ViewSpec {
+                        name: name.0.clone(),
+                        yaw,
+                        pitch,
+                        fov_h: cam.fov_h,
+                        fov_v: cam.fov_v(),
+                        width: cam.width,
+                        height: cam.height,
+                    };
+                    let map = SamplingMap::new(scan_erp_width(cam), scan_erp_width(cam) / 2, &view);
+                    frame.kind = FrameKind::Pinhole(map.intrinsics);
+                    frame.pose = pose.view(&view);
+                    frame.image = render.then(|| {
+                        let erp = render_erp(&ctx, &placement, map.erp_width, map.erp_height);
+                        map.view_of(&erp, &parallelism)
+                    });
+                }
+            }
         }
         outbox.frames.push(frame);
     }
     outbox.seconds += started.elapsed().as_secs_f64();
+}
+
+/// The width of the ERP a scanning pinhole camera's pictures are cut from: the camera's own
+/// pixels per radian round the full circle (even, at most 8192).
+fn scan_erp_width(cam: &PerspectiveCamera) -> u32 {
+    let k =
+        PinholeIntrinsics::from_fov(cam.width, cam.height, cam.fov_h as f64, cam.fov_v() as f64);
+    let width = (k.fx * std::f64::consts::TAU).ceil() as u32;
+    (width.div_ceil(2) * 2).clamp(16, 8192)
 }
 
 /// The operator's torso and head as vertical cylinders, placed relative to the camera.

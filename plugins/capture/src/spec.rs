@@ -13,8 +13,8 @@ use panofleet_engine::scene::{PluginSection, Scene, SceneError};
 use serde::{Deserialize, Serialize};
 
 use panofleet_engine::camera::{
-    Camera360, CameraId, CameraName, CameraOperator, CameraSetup, CaptureSchedule, OrbitFacing,
-    OrbitPath, PerspectiveCamera, ViewSpec,
+    Camera360, CameraId, CameraName, CameraOperator, CameraScan, CameraSetup, CaptureSchedule,
+    OrbitFacing, OrbitPath, PerspectiveCamera, ViewSpec,
 };
 use panofleet_engine::components::{MountPose, Pose};
 use panofleet_engine::grid::GridMap;
@@ -152,7 +152,8 @@ pub enum CameraKindSpec {
         #[serde(default = "spec_defaults::view_fov")]
         view_fov_deg: f32,
     },
-    /// A level pinhole camera.
+    /// A pinhole camera: level, or scanning (`scan: (yaw_deg: 60, pitch_min_deg: -40,
+    /// pitch_max_deg: 30)`: heading and pitch sweep as a person scans with a phone).
     Perspective {
         /// Horizontal field of view, degrees.
         #[serde(default = "spec_defaults::phone_fov")]
@@ -163,7 +164,38 @@ pub enum CameraKindSpec {
         /// Height, pixels.
         #[serde(default = "spec_defaults::phone_height")]
         height: u32,
+        /// The heading and pitch sweep, if it scans.
+        #[serde(default)]
+        scan: Option<ScanSpec>,
     },
+}
+
+/// A hand-held camera's sweep, as written in a scene (see [`CameraScan`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScanSpec {
+    /// Largest heading offset either way of the carrier's facing, degrees (60).
+    pub yaw_deg: f32,
+    /// Lowest pitch, degrees (−40: the floor).
+    pub pitch_min_deg: f32,
+    /// Highest pitch, degrees (30: the upper walls and ceiling).
+    pub pitch_max_deg: f32,
+    /// Period of the heading swing, seconds (6).
+    pub yaw_period_s: f64,
+    /// Period of the pitch swing, seconds (4.3).
+    pub pitch_period_s: f64,
+}
+
+impl Default for ScanSpec {
+    fn default() -> Self {
+        Self {
+            yaw_deg: 60.0,
+            pitch_min_deg: -40.0,
+            pitch_max_deg: 30.0,
+            yaw_period_s: 6.0,
+            pitch_period_s: 4.3,
+        }
+    }
 }
 
 impl Default for CameraKindSpec {
@@ -417,15 +449,56 @@ impl CameraSpec {
                 fov_deg,
                 width,
                 height,
+                scan,
             } => {
                 positive_size(scene, &f("kind"), *width, *height, 2, 16384)?;
                 let fov_h = fov_ok(scene, &f("kind.fov_deg"), *fov_deg)?;
+                let scan = match scan {
+                    None => None,
+                    Some(s) => {
+                        let ok = s.yaw_deg.is_finite()
+                            && (0.0..=180.0).contains(&s.yaw_deg)
+                            && s.pitch_min_deg >= -90.0
+                            && s.pitch_min_deg <= s.pitch_max_deg
+                            && s.pitch_max_deg <= 90.0;
+                        if !ok {
+                            return Err(scene.error(
+                                &f("kind.scan"),
+                                format!(
+                                    "the sweep needs yaw_deg in [0, 180] and −90 ≤ pitch_min_deg ≤ pitch_max_deg ≤ 90, found yaw_deg {}, pitch {}…{}",
+                                    s.yaw_deg, s.pitch_min_deg, s.pitch_max_deg
+                                ),
+                                "use e.g. scan: (yaw_deg: 60, pitch_min_deg: -40, pitch_max_deg: 30)",
+                            ));
+                        }
+                        for (name, v) in [
+                            ("yaw_period_s", s.yaw_period_s),
+                            ("pitch_period_s", s.pitch_period_s),
+                        ] {
+                            if !(v > 0.0 && v.is_finite()) {
+                                return Err(scene.error(
+                                    &f(&format!("kind.scan.{name}")),
+                                    format!("a sweep period must be positive seconds, found {v}"),
+                                    "use e.g. yaw_period_s: 6, pitch_period_s: 4.3",
+                                ));
+                            }
+                        }
+                        Some(CameraScan {
+                            yaw_amplitude: s.yaw_deg.to_radians(),
+                            pitch_min: s.pitch_min_deg.to_radians(),
+                            pitch_max: s.pitch_max_deg.to_radians(),
+                            yaw_period_s: s.yaw_period_s,
+                            pitch_period_s: s.pitch_period_s,
+                        })
+                    }
+                };
                 (
                     None,
                     Some(PerspectiveCamera {
                         fov_h,
                         width: *width,
                         height: *height,
+                        scan,
                     }),
                 )
             }

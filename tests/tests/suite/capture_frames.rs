@@ -246,3 +246,61 @@ fn an_orbit_through_a_blocked_cell_or_by_distance_is_refused_with_the_fix() {
     let e = error("(mount: Orbit(x: 7.0, y: 2.5, radius: -1.0, period_s: 4.0), every: Hz(1.0))");
     assert!(e.contains("radius"), "{e}");
 }
+
+#[test]
+fn a_scanning_phone_sweeps_heading_and_pitch_and_its_pictures_fit_its_poses() {
+    use panofleet::capture::FrameKind;
+    use panofleet::engine::glam::DVec3;
+    let text = scene(
+        r#"(mount: Orbit(x: 7.0, y: 2.5, radius: 1.5, period_s: 4.0, start_deg: 0, facing: Outward), every: Hz(4.0),
+            kind: Perspective(width: 64, height: 48, scan: (yaw_deg: 60, pitch_min_deg: -40, pitch_max_deg: 30, yaw_period_s: 3.0, pitch_period_s: 2.2)))"#,
+        "",
+    );
+    let shots = frames(&text, 2, 4);
+    assert_eq!(shots.len(), 16);
+    let (mut lowest, mut highest) = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut floor_pixels = 0;
+    for (k, f) in shots.iter().enumerate() {
+        let axis = f.pose.camera_to_world.z_axis.truncate();
+        lowest = lowest.min(axis.z);
+        highest = highest.max(axis.z);
+        assert!(
+            axis.z >= (-40f64).to_radians().sin() - 1e-6
+                && axis.z <= 30f64.to_radians().sin() + 1e-6,
+            "frame {k}: {axis}"
+        );
+        // Every floor pixel's depth, back-projected through the frame's pose, lies on the
+        // floor: the picture fits the pose it is stored with.
+        let FrameKind::Pinhole(k_) = f.kind else {
+            panic!("a pinhole frame")
+        };
+        let image = f.image.as_ref().unwrap();
+        for r in 0..k_.height as usize {
+            for c in 0..k_.width as usize {
+                let (w, h) = (k_.width as usize, k_.height as usize);
+                let i = r * w + c;
+                let floor = |j: usize| image.labels[j] == SemanticLabel::Floor as u8;
+                // Inside the floor, not on its edge (labels are the nearest ERP pixel's).
+                if r == 0 || c == 0 || r + 1 == h || c + 1 == w {
+                    continue;
+                }
+                if ![i, i - 1, i + 1, i - w, i + w].into_iter().all(floor) {
+                    continue;
+                }
+                let d = image.depth[i] as f64;
+                let ray = DVec3::new((c as f64 - k_.cx) / k_.fx, (r as f64 - k_.cy) / k_.fy, 1.0);
+                let p = f.pose.camera_to_world.transform_point3(ray * d);
+                // (Depth is resampled from a 274-pixel ERP at this tiny size: slack of 2% of
+                // the range on a grazing floor.)
+                let range = (ray * d).length();
+                assert!(p.z.abs() < 0.02 * range, "frame {k} pixel ({c}, {r}): {p}");
+                floor_pixels += 1;
+            }
+        }
+    }
+    assert!(
+        lowest < -0.4 && highest > 0.2,
+        "pitch swept {lowest}…{highest}"
+    );
+    assert!(floor_pixels > 1000, "the sweep looks down at the floor");
+}

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use panofleet_engine::io::{Input, check_output_file, write_atomic};
+use panofleet_engine::io::{Input, check_output_file, check_output_folder, write_atomic};
 use panofleet_engine::resources::Parallelism;
 use panofleet_reconstruction::capture::{ReadOptions, Sequence};
 use panofleet_reconstruction::depth_eval::evaluate_depth;
@@ -31,6 +31,10 @@ pub struct EvalDepthArgs {
     /// At most this many frames (after the stride).
     #[arg(long)]
     max_frames: Option<usize>,
+    /// Write each estimated depth image here as `<stem>.png` (16-bit millimetres, 0 = none;
+    /// the folder must be new or empty).
+    #[arg(long, value_name = "DIR")]
+    depth_out: Option<PathBuf>,
     /// Write the scores as JSON to this file.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
@@ -58,6 +62,13 @@ pub fn run(args: EvalDepthArgs, out: &mut dyn Write) -> Result<(), CliError> {
             args.force,
         )?;
     }
+    if let Some(dir) = &args.depth_out {
+        check_output_folder(dir, &[Input::new("sequence folder", &args.folder)])?;
+        std::fs::create_dir_all(dir).map_err(|source| CliError::Write {
+            path: dir.clone(),
+            source,
+        })?;
+    }
     let settings = match &args.stereo {
         Some(text) => stereo_settings(text)?,
         None => StereoSettings::default(),
@@ -83,6 +94,7 @@ pub fn run(args: EvalDepthArgs, out: &mut dyn Write) -> Result<(), CliError> {
         &mut stereo,
         args.stride,
         args.max_frames,
+        args.depth_out.as_deref(),
         &parallelism,
         &mut |done, total| {
             bar.set_length(total as u64);

@@ -13,7 +13,7 @@ use panofleet_reconstruction::{FuseOptions, MeshOptions, TsdfConfig, extract_mes
 use panofleet_render::SemanticLabel;
 
 use super::CliError;
-use super::reconstruct::{DepthArg, stereo_settings};
+use super::reconstruct::{DepthArg, check_min_weight, stereo_settings};
 use panofleet_reconstruction::DepthModel;
 
 /// Arguments of `panofleet fuse`.
@@ -76,12 +76,7 @@ pub fn run(args: FuseArgs, out: &mut dyn Write) -> Result<(), CliError> {
         &[Input::new("capture folder", &args.folder)],
         args.force,
     )?;
-    if !(args.min_weight >= 0.0 && args.min_weight.is_finite()) {
-        return Err(CliError::Usage(format!(
-            "--min-weight {}: use 0 (every observed cube) or a positive weight, e.g. 2",
-            args.min_weight
-        )));
-    }
+    check_min_weight(args.min_weight)?;
     if args.stride == 0 {
         return Err(CliError::Usage("--stride must be at least 1".into()));
     }

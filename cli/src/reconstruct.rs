@@ -42,6 +42,17 @@ impl DepthArg {
     }
 }
 
+/// Checks `--min-weight` (shared by `fuse` and `reconstruct`).
+pub fn check_min_weight(w: f32) -> Result<(), CliError> {
+    if w >= 0.0 && w.is_finite() {
+        Ok(())
+    } else {
+        Err(CliError::Usage(format!(
+            "--min-weight {w}: use 0 (every observed cube) or a positive weight, e.g. 2"
+        )))
+    }
+}
+
 /// The stereo settings of `--stereo '(downsample: 2, hypotheses: 96)'` (the fields of a
 /// scene's `depth: Stereo(...)`; the rest keep their defaults), checked.
 pub fn stereo_settings(text: &str) -> Result<StereoSettings, CliError> {
@@ -89,6 +100,10 @@ pub struct ReconstructArgs {
     /// F-score threshold, metres.
     #[arg(long, default_value_t = 0.05)]
     threshold: f32,
+    /// Mesh only cubes whose eight corners have more than this weight (observations), to drop
+    /// surfaces seen once (e.g. 2 for stereo depth).
+    #[arg(long, default_value_t = 0.0)]
+    min_weight: f32,
     /// Override the scene's seed.
     #[arg(long)]
     seed: Option<u64>,
@@ -116,6 +131,7 @@ pub fn run(args: ReconstructArgs, out: &mut dyn Write) -> Result<(), CliError> {
             args.threshold
         )));
     }
+    check_min_weight(args.min_weight)?;
     if let Some(v) = args.voxel {
         // The flag's own value is checked here, so that the error names the flag, not the
         // scene file.
@@ -184,6 +200,7 @@ pub fn run(args: ReconstructArgs, out: &mut dyn Write) -> Result<(), CliError> {
     };
     let mut options = ReconstructOptions::new(&args.out);
     options.eval.threshold = args.threshold;
+    options.mesh.min_weight = args.min_weight;
     let result = reconstruct(&mut sim, &scene, &options, &mut |tick, _| {
         bar.set_position(tick as u64)
     })

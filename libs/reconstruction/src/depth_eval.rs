@@ -6,12 +6,14 @@
 //! to score it.
 
 use std::collections::BTreeMap;
+use std::path::Path;
 use std::time::Instant;
 
 use panofleet_engine::resources::Parallelism;
 use panofleet_render::SemanticLabel;
 use serde::Serialize;
 
+use crate::capture::writer::write_depth_png;
 use crate::capture::{DatasetError, Sequence};
 use crate::depth::DepthEstimator;
 use crate::frame::{FrameKey, PosedImage};
@@ -165,13 +167,15 @@ impl DepthEvaluation {
 }
 
 /// Runs `estimator` over every `stride`-th frame of `sequence` (at most `max_frames`), in
-/// order, and scores each frame's depth against the sequence's own; `progress(done, total)`
-/// after every frame.
+/// order, and scores each frame's depth against the sequence's own; with `depth_out`, each
+/// estimate is also written there as `<stem>.png` (16-bit millimetres, 0 = none);
+/// `progress(done, total)` after every frame.
 pub fn evaluate_depth(
     sequence: &Sequence,
     estimator: &mut dyn DepthEstimator,
     stride: usize,
     max_frames: Option<usize>,
+    depth_out: Option<&Path>,
     parallelism: &Parallelism,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<DepthEvaluation, DatasetError> {
@@ -203,6 +207,12 @@ pub fn evaluate_depth(
         out.seconds += t0.elapsed().as_secs_f64();
         let depth = estimate.as_ref().map_or(&frame.depth, |e| &e.depth);
         out.add_frame(depth, &frame.depth, frame.labels.as_deref());
+        if let Some(dir) = depth_out {
+            let path = dir.join(format!("{}.png", sequence.frames[i].stem));
+            let (w, h) = (frame.projection.width(), frame.projection.height());
+            write_depth_png(&path, w, h, depth)
+                .map_err(|e| DatasetError::Settings(e.to_string()))?;
+        }
         progress(done + 1, picked.len());
     }
     Ok(out)

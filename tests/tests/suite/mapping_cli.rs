@@ -201,3 +201,91 @@ fn fuse_and_eval_name_the_bad_file_or_argument() {
     assert!(e.contains("none.ply"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn depth_from_colour_through_the_cli_is_scored_fused_and_checked() {
+    let dir = out_dir("stereo");
+    let scene = small_scene(&dir, "");
+    let cap = dir.join("capture");
+    let s = |p: &Path| p.display().to_string();
+    cli(&["capture", &s(&scene), "--out", &s(&cap), "--quiet"]).unwrap();
+    let erp = cap.join("theta/erp");
+    let settings = "(downsample: 1, baseline: 0.5, consistent_partners: 1)";
+    let json = dir.join("depth.json");
+    let depths = dir.join("depths");
+    cli(&[
+        "eval-depth",
+        &s(&erp),
+        "--stereo",
+        settings,
+        "--json",
+        &s(&json),
+        "--depth-out",
+        &s(&depths),
+        "--quiet",
+    ])
+    .unwrap();
+    let e = read_json(&json);
+    eprintln!("{e}");
+    let all = &e["overall"];
+    assert!(all["completeness"].as_f64().unwrap() > 0.1, "{e}");
+    assert!(all["abs_rel"].as_f64().unwrap() < 0.1, "{e}");
+    assert!(e["by_label"]["wall"]["pixels"].as_u64().unwrap() > 0, "{e}");
+    let frames = std::fs::read_dir(erp.join("color")).unwrap().count();
+    assert_eq!(std::fs::read_dir(&depths).unwrap().count(), frames);
+    let mesh = dir.join("rgb.ply");
+    cli(&[
+        "fuse",
+        &s(&erp),
+        "--depth",
+        "stereo",
+        "--stereo",
+        settings,
+        "--min-weight",
+        "1",
+        "--voxel",
+        "0.05",
+        "--out",
+        &s(&mesh),
+        "--quiet",
+    ])
+    .unwrap();
+    let eval = dir.join("eval.json");
+    cli(&[
+        "eval",
+        &s(&mesh),
+        &s(&cap.join("ground_truth/mesh.ply")),
+        "--json",
+        &s(&eval),
+    ])
+    .unwrap();
+    let r = read_json(&eval);
+    eprintln!("{r}");
+    assert!(r["precision"].as_f64().unwrap() > 0.3, "{r}");
+    // Bad settings name the field; stereo settings need stereo depth.
+    let bad = |args: &[&str]| cli(args).unwrap_err().to_string();
+    let out = s(&dir.join("x.ply"));
+    let e = bad(&[
+        "fuse",
+        &s(&erp),
+        "--depth",
+        "stereo",
+        "--stereo",
+        "(hypotheses: 1)",
+        "--out",
+        &out,
+    ]);
+    assert!(e.contains("hypotheses") && e.contains("3 to 1024"), "{e}");
+    let e = bad(&[
+        "fuse",
+        &s(&erp),
+        "--stereo",
+        "(downsample: 2)",
+        "--out",
+        &out,
+    ]);
+    assert!(e.contains("--depth stereo"), "{e}");
+    let e = bad(&["eval-depth", &s(&erp), "--stereo", "(downsampling: 2)"]);
+    assert!(e.contains("downsampling"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

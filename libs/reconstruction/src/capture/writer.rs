@@ -386,17 +386,7 @@ fn encode(path: &Path, job: &Job, quality: u8) -> Result<(), ExportError> {
             Job::Color(img) => JpegEncoder::new_with_quality(w, quality)
                 .write_image(&img.rgb, img.width, img.height, ExtendedColorType::Rgb8)
                 .map_err(to_io),
-            Job::Depth(img) => {
-                let mm: Vec<u16> = img.depth.iter().map(|&d| depth_to_mm(d)).collect();
-                let buf: ImageBuffer<Luma<u16>, Vec<u16>> =
-                    ImageBuffer::from_raw(img.width, img.height, mm).expect("size");
-                buf.write_with_encoder(PngEncoder::new_with_quality(
-                    w,
-                    CompressionType::Fast,
-                    FilterType::Sub,
-                ))
-                .map_err(to_io)
-            }
+            Job::Depth(img) => encode_depth(w, img.width, img.height, &img.depth),
             Job::Labels(img) => {
                 PngEncoder::new_with_quality(w, CompressionType::Fast, FilterType::Sub)
                     .write_image(&img.labels, img.width, img.height, ExtendedColorType::L8)
@@ -407,6 +397,40 @@ fn encode(path: &Path, job: &Job, quality: u8) -> Result<(), ExportError> {
     result.map_err(|source| ExportError::Io {
         path: path.to_path_buf(),
         source,
+    })
+}
+
+/// A depth image (metres, row-major) as a 16-bit millimetre PNG into `w`.
+fn encode_depth(
+    w: &mut dyn std::io::Write,
+    width: u32,
+    height: u32,
+    depth: &[f32],
+) -> std::io::Result<()> {
+    let mm: Vec<u16> = depth.iter().map(|&d| depth_to_mm(d)).collect();
+    let buf: ImageBuffer<Luma<u16>, Vec<u16>> =
+        ImageBuffer::from_raw(width, height, mm).expect("size");
+    buf.write_with_encoder(PngEncoder::new_with_quality(
+        w,
+        CompressionType::Fast,
+        FilterType::Sub,
+    ))
+    .map_err(std::io::Error::other)
+}
+
+/// Writes a depth image (metres; 0 = none) as a 16-bit millimetre PNG, as captures store
+/// depth (atomically: a temporary file renamed).
+pub fn write_depth_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    depth: &[f32],
+) -> Result<(), ExportError> {
+    write_atomic(path, |w| encode_depth(w, width, height, depth)).map_err(|source| {
+        ExportError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     })
 }
 

@@ -7,7 +7,7 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args;
-use panofleet_engine::io::{Input, check_output_file, write_atomic};
+use panofleet_engine::io::{Input, check_output_file};
 use panofleet_engine::resources::Parallelism;
 use panofleet_reconstruction::{ColouredMesh, EvalOptions, evaluate_meshes};
 
@@ -76,15 +76,8 @@ pub fn run(args: EvalArgs, out: &mut dyn Write) -> Result<(), CliError> {
     }
     write!(out, "{}", report.to_markdown()).map_err(CliError::Output)?;
     if let Some(path) = &args.json {
-        let mut value = serde_json::to_value(&report).expect("reports serialise");
-        value["format"] = serde_json::Value::from("panofleet eval v1");
-        let text = serde_json::to_string_pretty(&value).expect("reports serialise");
-        write_atomic(path, |w| w.write_all(format!("{text}\n").as_bytes())).map_err(|source| {
-            CliError::Write {
-                path: path.clone(),
-                source,
-            }
-        })?;
+        let value = serde_json::to_value(&report).expect("reports serialise");
+        super::write_marked_json(path, value, "panofleet eval v1")?;
     }
     Ok(())
 }

@@ -6,8 +6,7 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
-use panofleet_engine::io::{Input, check_output_file, check_output_folder, write_atomic};
+use panofleet_engine::io::{Input, check_output_file, check_output_folder};
 use panofleet_engine::resources::Parallelism;
 use panofleet_reconstruction::capture::{ReadOptions, Sequence};
 use panofleet_reconstruction::depth_eval::evaluate_depth;
@@ -76,18 +75,7 @@ pub fn run(args: EvalDepthArgs, out: &mut dyn Write) -> Result<(), CliError> {
     let mut stereo = StereoDepth::new(settings).map_err(CliError::Usage)?;
     let sequence = Sequence::open(&args.folder, ReadOptions::default())
         .map_err(|e| CliError::Usage(e.to_string()))?;
-    let bar = if args.quiet {
-        ProgressBar::hidden()
-    } else {
-        let b = ProgressBar::new(0);
-        b.set_style(
-            ProgressStyle::with_template(
-                "eval-depth [{elapsed_precise}] {bar:30} frame {pos}/{len} ({eta})",
-            )
-            .expect("template"),
-        );
-        b
-    };
+    let bar = super::frame_progress("eval-depth", args.quiet);
     let parallelism = Parallelism::with_threads(args.threads);
     let evaluation = evaluate_depth(
         &sequence,
@@ -106,15 +94,8 @@ pub fn run(args: EvalDepthArgs, out: &mut dyn Write) -> Result<(), CliError> {
     write!(out, "{}", evaluation.to_markdown()).map_err(CliError::Output)?;
     if let Some(path) = &args.json {
         let mut value = evaluation.to_json();
-        value["format"] = serde_json::Value::from("panofleet eval-depth v1");
         value["stereo"] = serde_json::to_value(settings).expect("settings serialise");
-        let text = serde_json::to_string_pretty(&value).expect("scores serialise");
-        write_atomic(path, |w| w.write_all(format!("{text}\n").as_bytes())).map_err(|source| {
-            CliError::Write {
-                path: path.clone(),
-                source,
-            }
-        })?;
+        super::write_marked_json(path, value, "panofleet eval-depth v1")?;
     }
     Ok(())
 }

@@ -6,7 +6,6 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use panofleet_engine::io::{Input, check_output_file};
 use panofleet_engine::resources::Parallelism;
 use panofleet_reconstruction::{FuseOptions, MeshOptions, TsdfConfig, extract_mesh, fuse_sequence};
@@ -123,18 +122,7 @@ pub fn run(args: FuseArgs, out: &mut dyn Write) -> Result<(), CliError> {
         .validate()
         .map_err(|e| CliError::Usage(format!("--voxel / --truncation: {e}")))?;
     let parallelism = Parallelism::with_threads(args.threads);
-    let bar = if args.quiet {
-        ProgressBar::hidden()
-    } else {
-        let b = ProgressBar::new(0);
-        b.set_style(
-            ProgressStyle::with_template(
-                "fuse [{elapsed_precise}] {bar:30} frame {pos}/{len} ({eta})",
-            )
-            .expect("template"),
-        );
-        b
-    };
+    let bar = super::frame_progress("fuse", args.quiet);
     let (volume, report) =
         fuse_sequence(&args.folder, &options, &parallelism, &mut |done, total| {
             bar.set_length(total as u64);

@@ -140,6 +140,38 @@ fn check_max_steps(m: u32) -> Result<(), CliError> {
     Ok(())
 }
 
+/// A progress bar over frames (`<what> [elapsed] bar frame n/total (eta)`), hidden when
+/// `quiet`.
+fn frame_progress(what: &str, quiet: bool) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{what} [{{elapsed_precise}}] {{bar:30}} frame {{pos}}/{{len}} ({{eta}})"
+        ))
+        .expect("template"),
+    );
+    bar
+}
+
+/// Writes `value` as pretty JSON to `path` (atomically), marked with `format` (e.g.
+/// `panofleet eval v1`) so that a later run may replace it.
+fn write_marked_json(
+    path: &std::path::Path,
+    mut value: serde_json::Value,
+    format: &str,
+) -> Result<(), CliError> {
+    value["format"] = serde_json::Value::from(format);
+    let text = serde_json::to_string_pretty(&value).expect("values serialise");
+    panofleet_engine::io::write_atomic(path, |w| w.write_all(format!("{text}\n").as_bytes()))
+        .map_err(|source| CliError::Write {
+            path: path.to_path_buf(),
+            source,
+        })
+}
+
 /// The exit code of a finished command, with its error (if any) written to `stderr`: 0 on
 /// success and for a closed standard output, 2 for every other error.
 pub fn exit_code(result: &Result<(), CliError>, stderr: &mut dyn Write) -> u8 {

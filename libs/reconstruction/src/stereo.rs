@@ -446,6 +446,37 @@ fn path_step(
     least
 }
 
+/// Both semi-global paths along one line of `len` pixels (forwards, then backwards), each
+/// pixel's path costs added to `out[i·d..(i + 1)·d]`; `cost(i)` is pixel `i`'s matching cost.
+fn aggregate_line<'c>(
+    len: usize,
+    d: usize,
+    small: f32,
+    large: f32,
+    cost: impl Fn(usize) -> &'c [f32],
+    out: &mut [f32],
+) {
+    let mut prev = vec![0.0f32; d];
+    let mut next = vec![0.0f32; d];
+    for pass in 0..2 {
+        let mut prev_min = 0.0;
+        for step in 0..len {
+            let i = if pass == 0 { step } else { len - 1 - step };
+            let here = cost(i);
+            prev_min = if step == 0 {
+                next.copy_from_slice(here);
+                here.iter().copied().fold(f32::INFINITY, f32::min)
+            } else {
+                path_step(here, &prev, prev_min, small, large, &mut next)
+            };
+            for (t, v) in out[i * d..(i + 1) * d].iter_mut().zip(&next) {
+                *t += v;
+            }
+            std::mem::swap(&mut prev, &mut next);
+        }
+    }
+}
+
 /// Semi-global aggregation of the cost volume `cost` (pixel-major, `d` hypotheses a pixel)
 /// along rows (both ways) and columns (both ways): the sum of the four path costs.
 fn aggregate(
@@ -461,49 +492,20 @@ fn aggregate(
     // Along rows: each row is one task, its two paths summed in a fixed order.
     par.for_each_chunk_mut(&mut total, w * d, |r, row| {
         let costs = &cost[r * w * d..(r + 1) * w * d];
-        let mut prev = vec![0.0f32; d];
-        let mut next = vec![0.0f32; d];
-        for pass in 0..2 {
-            let mut prev_min = 0.0;
-            for step in 0..w {
-                let c = if pass == 0 { step } else { w - 1 - step };
-                let here = &costs[c * d..(c + 1) * d];
-                prev_min = if step == 0 {
-                    next.copy_from_slice(here);
-                    here.iter().copied().fold(f32::INFINITY, f32::min)
-                } else {
-                    path_step(here, &prev, prev_min, small, large, &mut next)
-                };
-                for (t, v) in row[c * d..(c + 1) * d].iter_mut().zip(&next) {
-                    *t += v;
-                }
-                std::mem::swap(&mut prev, &mut next);
-            }
-        }
+        aggregate_line(w, d, small, large, |c| &costs[c * d..(c + 1) * d], row);
     });
     // Along columns: each column is one task writing its own column-major buffer, then
     // added to the total row by row.
     let mut columns = vec![0.0f32; w * h * d];
     par.for_each_chunk_mut(&mut columns, h * d, |c, column| {
-        let mut prev = vec![0.0f32; d];
-        let mut next = vec![0.0f32; d];
-        for pass in 0..2 {
-            let mut prev_min = 0.0;
-            for step in 0..h {
-                let r = if pass == 0 { step } else { h - 1 - step };
-                let here = &cost[(r * w + c) * d..(r * w + c + 1) * d];
-                prev_min = if step == 0 {
-                    next.copy_from_slice(here);
-                    here.iter().copied().fold(f32::INFINITY, f32::min)
-                } else {
-                    path_step(here, &prev, prev_min, small, large, &mut next)
-                };
-                for (t, v) in column[r * d..(r + 1) * d].iter_mut().zip(&next) {
-                    *t += v;
-                }
-                std::mem::swap(&mut prev, &mut next);
-            }
-        }
+        aggregate_line(
+            h,
+            d,
+            small,
+            large,
+            |r| &cost[(r * w + c) * d..(r * w + c + 1) * d],
+            column,
+        );
     });
     par.for_each_chunk_mut(&mut total, w * d, |r, row| {
         for c in 0..w {

@@ -144,8 +144,15 @@ pub fn run(args: FuseArgs, out: &mut dyn Write) -> Result<(), CliError> {
         &parallelism,
     );
     if mesh.is_empty() {
+        let why = match options.depth {
+            DepthModel::Stereo(s) => format!(
+                "stereo gave no depth that {} observations confirm: a frame needs earlier frames {}–{} m away that see the same surfaces (too few frames, frames without overlap, or a --stride too long), or lower --min-weight",
+                args.min_weight, s.min_baseline, s.max_baseline
+            ),
+            _ => "no depth value lay within the sensor's range and the volume (all-zero depth, depth beyond the range, or every pixel ignored)".to_string(),
+        };
         return Err(CliError::Usage(format!(
-            "{}: {} frames were fused but the map has no surface: no depth value lay within the sensor's range and the volume (all-zero depth, depth beyond the range, or every pixel ignored); nothing was written",
+            "{}: {} frames were fused but the map has no surface: {why}; nothing was written",
             args.folder.display(),
             report.frames
         )));

@@ -212,8 +212,9 @@ impl DepthModel {
     /// The estimator of this model, its noise seeded from `seed` (checked settings).
     pub fn estimator(&self, seed: u64) -> Result<Box<dyn DepthEstimator>, String> {
         Ok(match *self {
+            DepthModel::GroundTruth => Box::new(RenderedDepth),
+            DepthModel::Sensor(preset) => Box::new(SensorDepth { preset, seed }),
             DepthModel::Stereo(s) => Box::new(StereoDepth::new(s)?),
-            model => Box::new(SeededDepth { model, seed }),
         })
     }
 
@@ -223,18 +224,34 @@ impl DepthModel {
     }
 }
 
-/// A noise [`DepthModel`] with its seed, usable as a [`DepthEstimator`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct SeededDepth {
-    /// The model.
-    pub model: DepthModel,
-    /// Seed of the noise streams.
-    pub seed: u64,
+/// The image's own depth as it is (`DepthModel::GroundTruth`).
+struct RenderedDepth;
+
+impl DepthEstimator for RenderedDepth {
+    fn name(&self) -> &str {
+        DepthModel::GroundTruth.name()
+    }
+
+    fn estimate(
+        &mut self,
+        _image: &PosedImage<'_>,
+        _key: FrameKey,
+        _parallelism: &Parallelism,
+    ) -> Result<Option<EstimatedDepth>, DepthError> {
+        Ok(None)
+    }
 }
 
-impl DepthEstimator for SeededDepth {
+/// A sensor's noise model applied to the image's depth, seeded by the front door's rule
+/// (`DepthModel::Sensor`).
+struct SensorDepth {
+    preset: SensorPreset,
+    seed: u64,
+}
+
+impl DepthEstimator for SensorDepth {
     fn name(&self) -> &str {
-        self.model.name()
+        DepthModel::Sensor(self.preset).name()
     }
 
     fn estimate(
@@ -243,26 +260,16 @@ impl DepthEstimator for SeededDepth {
         key: FrameKey,
         parallelism: &Parallelism,
     ) -> Result<Option<EstimatedDepth>, DepthError> {
-        Ok(match self.model {
-            DepthModel::GroundTruth => None,
-            DepthModel::Sensor(p) => Some(EstimatedDepth {
-                depth: p.model().apply(
-                    &image.projection,
-                    image.depth,
-                    noise_seed(self.seed, key.stream),
-                    key.image,
-                    parallelism,
-                ),
-                weight: None,
-            }),
-            DepthModel::Stereo(_) => {
-                return Err(DepthError::Estimator {
-                    source_name: "stereo".into(),
-                    message: "stereo depth is made by `DepthModel::estimator`, not a seeded model"
-                        .into(),
-                });
-            }
-        })
+        Ok(Some(EstimatedDepth {
+            depth: self.preset.model().apply(
+                &image.projection,
+                image.depth,
+                noise_seed(self.seed, key.stream),
+                key.image,
+                parallelism,
+            ),
+            weight: None,
+        }))
     }
 }
 

@@ -18,6 +18,14 @@ use crate::capture::{DatasetError, Sequence};
 use crate::depth::DepthEstimator;
 use crate::frame::{FrameKey, PosedImage};
 
+/// The name of a label byte (`wall`), or `label N` for a byte no label has.
+fn label_name(label: u8) -> String {
+    SemanticLabel::ALL
+        .iter()
+        .find(|l| **l as u8 == label)
+        .map_or_else(|| format!("label {label}"), |l| l.name().to_string())
+}
+
 /// Running sums of one set of pixels.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DepthScore {
@@ -134,11 +142,7 @@ impl DepthEvaluation {
         };
         row("**all**", &self.overall);
         for (label, score) in &self.by_label {
-            let name = SemanticLabel::ALL
-                .iter()
-                .find(|l| **l as u8 == *label)
-                .map_or_else(|| format!("label {label}"), |l| l.name().to_string());
-            row(&name, score);
+            row(&label_name(*label), score);
         }
         s
     }
@@ -148,13 +152,7 @@ impl DepthEvaluation {
         let by_label: BTreeMap<String, DepthMetrics> = self
             .by_label
             .iter()
-            .map(|(label, score)| {
-                let name = SemanticLabel::ALL
-                    .iter()
-                    .find(|l| **l as u8 == *label)
-                    .map_or_else(|| format!("label {label}"), |l| l.name().to_string());
-                (name, score.metrics())
-            })
+            .map(|(label, score)| (label_name(*label), score.metrics()))
             .collect();
         serde_json::json!({
             "frames": self.frames,

@@ -961,7 +961,7 @@ impl StereoDepth {
 
 impl DepthEstimator for StereoDepth {
     fn name(&self) -> &str {
-        "Stereo"
+        "stereo"
     }
 
     fn estimate(

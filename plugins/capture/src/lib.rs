@@ -381,6 +381,7 @@ pub fn capture_frames(
                     // its picture is cut from an ERP rendered at the same spot, at the
                     // camera's own angular resolution.
                     let (yaw, pitch) = scan.at(p.time_ns as f64 * 1e-9);
+                    let erp_width = scan_erp_width(cam);
                     let view = ViewSpec {
                         name: name.0.clone(),
                         yaw,
@@ -390,7 +391,7 @@ pub fn capture_frames(
                         width: cam.width,
                         height: cam.height,
                     };
-                    let map = SamplingMap::new(scan_erp_width(cam), scan_erp_width(cam) / 2, &view);
+                    let map = SamplingMap::new(erp_width, erp_width / 2, &view);
                     frame.kind = FrameKind::Pinhole(map.intrinsics);
                     frame.pose = pose.view(&view);
                     frame.image = render.then(|| {

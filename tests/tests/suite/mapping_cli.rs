@@ -285,6 +285,21 @@ fn depth_from_colour_through_the_cli_is_scored_fused_and_checked() {
         &out,
     ]);
     assert!(e.contains("--depth stereo"), "{e}");
+    // One frame has no partner: the error says why there is no surface.
+    let e = bad(&[
+        "fuse",
+        &s(&erp),
+        "--depth",
+        "stereo",
+        "--max-frames",
+        "1",
+        "--out",
+        &out,
+    ]);
+    assert!(
+        e.contains("stereo gave no depth") && e.contains("too few frames"),
+        "{e}"
+    );
     let e = bad(&["eval-depth", &s(&erp), "--stereo", "(downsampling: 2)"]);
     assert!(e.contains("downsampling"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();

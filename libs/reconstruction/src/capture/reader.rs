@@ -315,10 +315,7 @@ pub fn tum_poses(
                     .filter(|(s, _)| (s - t).abs() <= 1e-3)
                     .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
                     .map(|(_, p)| *p)
-                    .ok_or_else(|| DatasetError::MissingPose {
-                        path: path.to_path_buf(),
-                    })
-                    .map_err(|_| DatasetError::BadPose {
+                    .ok_or_else(|| DatasetError::BadPose {
                         path: path.to_path_buf(),
                         message: format!(
                             "no pose within 1 ms of frame {stem} (t = {t:.6} s); remove the frames the trajectory lacks"
@@ -518,7 +515,6 @@ impl Sequence {
             })
             .filter(|s| !s.starts_with('.'))
             .collect();
-        stems.dedup();
         if stems.is_empty() {
             return Err(DatasetError::NoFrames {
                 path: dir.to_path_buf(),
@@ -530,6 +526,7 @@ impl Sequence {
         } else {
             stems.sort();
         }
+        // A colour-only frame written as both .jpg and .png is one frame.
         stems.dedup();
         let has_colour = (options.colour || !has_depth) && colour_dir.is_dir();
         let labels_dir = dir.join("labels");

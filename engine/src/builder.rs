@@ -411,6 +411,7 @@ impl SimBuilder {
             world: self.world,
             schedule: self.schedule,
             policy: factory.name(),
+            indexes: None,
         })
     }
 

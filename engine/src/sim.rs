@@ -54,6 +54,8 @@ pub struct Sim {
     pub(crate) world: World,
     pub(crate) schedule: Schedule,
     pub(crate) policy: &'static str,
+    /// The Sync stage's index updates for [`Sim::refresh_indexes`], built on first use.
+    pub(crate) indexes: Option<Schedule>,
 }
 
 impl Sim {
@@ -66,6 +68,16 @@ impl Sim {
         let mut clock = self.world.resource_mut::<SimClock>();
         clock.time_ns += clock.tick_ns;
         true
+    }
+
+    /// Brings the derived indexes (`AgentIndex`, `GoalDistances`, `OccupancyGrid`) up to the
+    /// world between ticks, as the next tick's Sync stage would: for readers that look at the
+    /// state a tick left (an environment handing out observations, a tool that changed a goal
+    /// or an obstacle). The next tick's Sync finds nothing left to do but its cheap checks.
+    pub fn refresh_indexes(&mut self) {
+        self.indexes
+            .get_or_insert_with(crate::sync::index_schedule)
+            .run(&mut self.world);
     }
 
     /// Runs up to `n` ticks; returns how many ran.

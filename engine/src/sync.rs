@@ -85,8 +85,8 @@ pub fn install_sync(world: &mut World, schedule: &mut Schedule, map: &GridMap) {
     );
 }
 
-/// Runs the Sync stage's index updates once on `world` (outside the tick).
-pub(crate) fn sync_indexes(world: &mut World) {
+/// The Sync stage's index updates as a schedule of their own, to run outside the tick.
+pub(crate) fn index_schedule() -> Schedule {
     let mut sync_schedule = Schedule::default();
     sync_schedule.add_systems(
         (
@@ -96,7 +96,12 @@ pub(crate) fn sync_indexes(world: &mut World) {
         )
             .chain(),
     );
-    sync_schedule.run(world);
+    sync_schedule
+}
+
+/// Runs the Sync stage's index updates once on `world` (outside the tick).
+pub(crate) fn sync_indexes(world: &mut World) {
+    index_schedule().run(world);
 }
 
 /// Marks every cell an obstacle's footprint overlaps (open overlap: touching is not enough).

@@ -111,6 +111,17 @@ pub fn build_observations(
     );
 }
 
+/// Builds [`Observations`] for the state the last tick left (between ticks, after
+/// [`Sim::refresh_indexes`]): what an environment hands a learner after a step, where the
+/// tick's own Sense stage shows the state before it. Needs the [`ObservationPlugin`]'s
+/// resources; the buffer is the same as the next tick's Sense stage would build.
+pub fn observe_between_ticks(sim: &mut Sim) -> Result<(), String> {
+    sim.refresh_indexes();
+    sim.world_mut()
+        .run_system_cached(build_observations)
+        .map_err(|e| format!("observations need the ObservationPlugin: {e}"))
+}
+
 /// Byte planes of the map padded by the window radius, so every window is a plain block
 /// copy: blocked cells (the boundary's value outside), occupied cells (rewritten each tick),
 /// and each goal's static plane (the blocked cells and the goal's closer-move bits), cached per

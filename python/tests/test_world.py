@@ -1,0 +1,109 @@
+"""Scenes run by their own policies from Python: the same trajectory as `panofleet run`,
+frames and meshes as arrays, mesh scores, scene checks."""
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+import panofleet
+from conftest import cli_path
+
+ROOM = """Scene(
+    name: "python-room", seed: 1,
+    map: Ascii(["@@@@@@@", "@.....@", "@.....@", "@.....@", "@@@@@@@"]),
+    cell_size: 0.5, room_height: 2.5,
+    obstacles: [Box(min: (1.2, 0.9), max: (1.8, 1.4), height: 0.8, material: Wood)],
+    agents: Explicit([(start: (1, 1), goal: (3, 5))]),
+    fov: 3, policy: Pibt(), max_steps: 12,
+    cameras: [(name: "eye", mount: EveryAgent, height: 1.0, every: Ticks(1),
+               kind: Erp(width: 128, height: 64, views: None))],
+    mapping: (voxel: 0.05),
+)"""
+
+
+def test_a_scene_runs_to_the_same_trajectory_as_the_cli(root, tmp_path):
+    cli = cli_path()
+    if cli is None:
+        pytest.skip("no panofleet program built: set PANOFLEET_CLI or build target/release/panofleet")
+    scene = root / "scenes/quickstart.ron"
+    record = tmp_path / "run.jsonl"
+    subprocess.run([str(cli), "run", str(scene), "--record", str(record)], check=True,
+                   capture_output=True)
+    lines = [json.loads(l) for l in record.read_text().splitlines()]
+    steps = lines[1:]
+    world = panofleet.World(scene)
+    world.run()
+    t = world.trajectory()
+    assert t.positions.shape == (len(steps), 8, 2)
+    assert t.positions.tolist() == [s["positions"] for s in steps]
+    assert t.actions.tolist() == [s["actions"] for s in steps]
+    assert np.array_equal(t.rewards, np.array([s["rewards"] for s in steps], dtype=np.float32))
+    summary = world.summary()
+    assert summary["solved"] and summary["steps"] == len(steps)
+
+
+def test_the_environment_replays_a_policy_run_exactly(root):
+    # The external actions path is the engine's: PIBT's actions replayed through ParallelEnv
+    # land every agent where PIBT's own run did.
+    scene = root / "scenes/quickstart.ron"
+    world = panofleet.World(scene)
+    world.run()
+    t = world.trajectory()
+    env = panofleet.ParallelEnv(scene)
+    env.reset(seed=7)
+    for k in range(len(t.actions)):
+        env.step({f"agent_{i}": int(a) for i, a in enumerate(t.actions[k])})
+        assert env.positions().tolist() == t.positions[k].tolist()
+
+
+def test_policies_can_be_swapped_and_runs_are_deterministic(root):
+    scene = root / "scenes/quickstart.ron"
+    a = panofleet.World(scene, policy="Lacam()")
+    a.run()
+    b = panofleet.World(scene, policy="Lacam()")
+    b.run()
+    assert a.policy == "Lacam" and a.summary()["solved"]
+    assert a.world_hash() == b.world_hash()
+
+
+def test_frames_and_meshes_come_back_as_arrays():
+    world = panofleet.World(text=ROOM)
+    world.tick()
+    frames = world.frames()
+    assert len(frames) == 1
+    f = frames[0]
+    assert f["kind"] == "erp" and f["rgb"].shape == (64, 128, 3) and f["depth"].shape == (64, 128)
+    assert f["labels"].shape == (64, 128) and f["pose"].shape == (4, 4)
+    # Depth is the range to the room's walls: between the nearest wall and the far corner.
+    assert 0.2 < float(f["depth"].min()) and float(f["depth"].max()) < 4.0
+    world.run()
+    assert world.map_owners() == ["fleet"]
+    mesh = world.mesh()
+    assert len(mesh) > 100 and mesh.vertices.shape[1] == 3 and mesh.colours.shape == mesh.vertices.shape
+    assert mesh.faces.max() < len(mesh.vertices)
+    truth = world.ground_truth_mesh()
+    scores = panofleet.evaluate_mesh(mesh, truth, threshold=0.05)
+    assert 0.5 < scores["precision"] <= 1.0 and 0.0 < scores["recall"] <= 1.0
+    same = panofleet.evaluate_mesh(truth, truth, threshold=0.05)
+    assert same["fscore"] > 0.99
+
+
+def test_load_scene_describes_and_checks(root):
+    d = panofleet.load_scene(root / "scenes/quickstart.ron")
+    assert d["name"] == "quickstart" and len(d["starts"]) == 8 and d["height"] == 10
+    with pytest.raises(panofleet.SceneError, match=r"1:\d+: field `fov`"):
+        panofleet.load_scene(text='Scene(map: Ascii([".."]), agents: Random(1), policy: Pibt(), fov: 3)')
+    with pytest.raises(panofleet.SceneError, match="unknown policy `Nope`"):
+        panofleet.World(text='Scene(map: Ascii(["....", "....", "....", "...."]), agents: Random(1), '
+                             'policy: Nope(), fov: 3)')
+
+
+def test_mesh_errors_are_exceptions():
+    world = panofleet.World(text=ROOM)
+    with pytest.raises(ValueError, match="no map"):
+        world.mesh("agent9")
+    bad = panofleet.Mesh(np.zeros((3, 3), np.float32), np.array([[0, 1, 5]], np.uint32), np.zeros((3, 3), np.uint8))
+    with pytest.raises(ValueError, match="face 0"):
+        panofleet.evaluate_mesh(bad, bad)

@@ -13,6 +13,12 @@ def root() -> pathlib.Path:
     return ROOT
 
 
+@pytest.fixture
+def cli():
+    """The `panofleet` program to compare against (None when there is none)."""
+    return cli_path()
+
+
 def cli_path():
     """The `panofleet` program to compare against: $PANOFLEET_CLI, else a built one in target/."""
     given = os.environ.get("PANOFLEET_CLI")

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 import panofleet
-from conftest import cli_path
 
 ROOM = """Scene(
     name: "python-room", seed: 1,
@@ -23,8 +22,7 @@ ROOM = """Scene(
 )"""
 
 
-def test_a_scene_runs_to_the_same_trajectory_as_the_cli(root, tmp_path):
-    cli = cli_path()
+def test_a_scene_runs_to_the_same_trajectory_as_the_cli(root, tmp_path, cli):
     if cli is None:
         pytest.skip("no panofleet program built: set PANOFLEET_CLI or build target/release/panofleet")
     scene = root / "scenes/quickstart.ron"

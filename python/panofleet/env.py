@@ -156,30 +156,13 @@ class ParallelEnv(_ParallelBase):
     def step(self, actions: Dict[str, int]):
         if self._needs_reset or not self.agents:
             raise RuntimeError("call reset() before step(): the episode is over")
-        joint = np.full(len(self.possible_agents), 4, dtype=np.uint8)
-        for a, act in actions.items():
-            i = self.agent_name_mapping.get(a)
-            if i is None:
-                raise KeyError(f"no agent {a!r}: the agents are agent_0 … agent_{len(joint) - 1}")
-            joint[i] = int(act)
-        self._core.step(joint.tobytes())
-        obs = self._arrays.observations()
-        rewards = self._arrays.rewards()
-        on_goal = self._arrays.flags("on_goal")
-        collided = self._arrays.flags("collided")
-        reached = np.frombuffer(self._core.reached(), dtype=np.uint8)
-        term, trunc = self._core.terminated, self._core.truncated
-        agents = self.agents
-        observations = {a: obs[i] for i, a in enumerate(agents)}
-        rew = {a: float(rewards[i]) for i, a in enumerate(agents)}
-        terminations = {a: term for a in agents}
-        truncations = {a: trunc for a in agents}
-        infos = {a: {"on_goal": bool(on_goal[i]), "collided": bool(collided[i]), "reached": int(reached[i])}
-                 for i, a in enumerate(agents)}
-        if term or trunc:
+        # The action dict is read, the world stepped and the per-agent dicts built in Rust.
+        rewards, terminations, truncations, infos = self._core.step_agents(actions)
+        observations = dict(zip(self.agents, self._arrays.observations()))
+        if self._core.terminated or self._core.truncated:
             self.agents = []
             self._needs_reset = True
-        return observations, rew, terminations, truncations, infos
+        return observations, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
         """The whole grid: blocked cells, agents, goals (3 × height × width, uint8)."""

@@ -18,9 +18,9 @@ mod vector;
 mod world;
 
 use pyo3::create_exception;
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyKeyError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyBytes;
+use pyo3::types::{PyBytes, PyDict, PyString};
 
 use panofleet::prelude::*;
 
@@ -128,6 +128,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
 #[pyclass(name = "GridEnv", module = "panofleet._native")]
 pub struct PyGridEnv {
     inner: env::GridEnv,
+    /// PettingZoo's agent names (`agent_0` …), made once, and their indexes.
+    names: Vec<Py<PyString>>,
+    index: std::collections::HashMap<String, usize>,
 }
 
 #[pymethods]
@@ -155,7 +158,18 @@ impl PyGridEnv {
         }
         let layout = env::Layout::parse(observation).map_err(value_error)?;
         let inner = env::GridEnv::new(scene, layout, lifelong, threads).map_err(sim_error)?;
-        Ok(Self { inner })
+        let n = inner.num_agents();
+        let names = Python::attach(|py| {
+            (0..n)
+                .map(|i| PyString::new(py, &format!("agent_{i}")).unbind())
+                .collect()
+        });
+        let index = (0..n).map(|i| (format!("agent_{i}"), i)).collect();
+        Ok(Self {
+            inner,
+            names,
+            index,
+        })
     }
 
     /// Starts an episode (see `GridEnv::reset` in Rust for the seed rule).
@@ -169,6 +183,71 @@ impl PyGridEnv {
     fn step(&mut self, py: Python<'_>, actions: &[u8]) -> PyResult<()> {
         let inner = &mut self.inner;
         py.detach(|| inner.step(actions)).map_err(value_error)
+    }
+
+    /// PettingZoo's step in one call: `actions` maps agent names to action indices (agents
+    /// left out stay); returns the rewards, terminations, truncations and infos dicts by agent
+    /// name (the observations are read with `observations()`).
+    #[allow(clippy::type_complexity)]
+    fn step_agents<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyDict>,
+    ) -> PyResult<(
+        Bound<'py, PyDict>,
+        Bound<'py, PyDict>,
+        Bound<'py, PyDict>,
+        Bound<'py, PyDict>,
+    )> {
+        let n = self.names.len();
+        let mut joint = vec![4u8; n];
+        for (k, v) in actions.iter() {
+            let name = k.str()?;
+            let name = name.to_cow()?;
+            let name: &str = &name;
+            let Some(&i) = self.index.get(name) else {
+                return Err(PyKeyError::new_err(format!(
+                    "no agent {name:?}: the agents are agent_0 … agent_{}",
+                    n.saturating_sub(1)
+                )));
+            };
+            let a: i64 = v.extract().map_err(|_| {
+                PyValueError::new_err(format!(
+                    "the action of {name} is not a whole number: actions are 0 up, 1 down, 2 left, 3 right, 4 stay"
+                ))
+            })?;
+            if !(0..=4).contains(&a) {
+                return Err(PyValueError::new_err(format!(
+                    "action {a} of {name}: actions are 0 up, 1 down, 2 left, 3 right, 4 stay"
+                )));
+            }
+            joint[i] = a as u8;
+        }
+        let inner = &mut self.inner;
+        py.detach(|| inner.step(&joint)).map_err(value_error)?;
+        let arrays = self.inner.arrays();
+        let (term, trunc) = (self.inner.terminated(), self.inner.truncated());
+        let rewards = PyDict::new(py);
+        let terminations = PyDict::new(py);
+        let truncations = PyDict::new(py);
+        let infos = PyDict::new(py);
+        let (k_goal, k_col, k_reached) = (
+            pyo3::intern!(py, "on_goal"),
+            pyo3::intern!(py, "collided"),
+            pyo3::intern!(py, "reached"),
+        );
+        for (i, name) in self.names.iter().enumerate() {
+            let name = name.bind(py);
+            rewards.set_item(name, arrays.rewards[i])?;
+            terminations.set_item(name, term)?;
+            truncations.set_item(name, trunc)?;
+            let info = PyDict::new(py);
+            info.set_item(k_goal, arrays.on_goal[i] == 1)?;
+            info.set_item(k_col, arrays.collided[i] == 1)?;
+            info.set_item(k_reached, arrays.reached[i])?;
+            infos.set_item(name, info)?;
+        }
+        Ok((rewards, terminations, truncations, infos))
     }
 
     /// Agents.

@@ -6,6 +6,8 @@ rooms with 360° cameras.
 - ``World``: any scene run by its own policy (PIBT, LaCAM, DCC with its shield, ...), with the
   trajectory, the summary, captured frames and fused meshes as NumPy arrays.
 - ``load_scene``, ``evaluate_mesh``, ``GridConfig`` (POGEMA's keywords), ``pogema_v0``.
+- ``bench`` (a benchmark sweep and its records), ``fuse_folder`` (a capture folder fused
+  into a mesh, depth from colour included).
 
 Errors in scenes raise ``SceneError`` (a ValueError) naming the file, line:column, the field
 and the fix.
@@ -16,11 +18,12 @@ import json as _json
 from . import _native
 from ._native import SceneError, __version__
 from .config import GridConfig
+from .lab import bench, fuse_folder
 from .world import Mesh, Trajectory, World, evaluate_mesh
 
 __all__ = [
     "SceneError", "GridConfig", "ParallelEnv", "FleetGymEnv", "VectorEnv", "World", "Mesh",
-    "Trajectory", "load_scene", "evaluate_mesh", "pogema_v0", "__version__",
+    "Trajectory", "load_scene", "evaluate_mesh", "bench", "fuse_folder", "pogema_v0", "__version__",
 ]
 
 

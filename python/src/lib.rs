@@ -8,12 +8,14 @@
 //! | `VectorEnv` | N worlds stepped in parallel, arrays stacked ([`vector`]) |
 //! | `World` | any scene run by its own policy: ticks, trajectory, summary, captured frames, meshes ([`world`]) |
 //! | `load_scene`, `evaluate_mesh` | a scene checked and described; a mesh scored against another |
+//! | `bench`, `fuse_folder` | a benchmark sweep; a capture folder fused into a mesh ([`lab`]) |
 //!
 //! Errors of the engine become `panofleet.SceneError` (bad scenes, with file:line:column and
 //! the fix) or `ValueError` (bad arguments); a panic becomes a Python exception, never an
 //! abort.
 
 mod env;
+mod lab;
 mod vector;
 mod world;
 
@@ -118,6 +120,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(load_scene, m)?)?;
     m.add_function(wrap_pyfunction!(world::evaluate_mesh, m)?)?;
+    m.add_function(wrap_pyfunction!(lab::bench, m)?)?;
+    m.add_function(wrap_pyfunction!(lab::fuse_folder, m)?)?;
     m.add_class::<PyGridEnv>()?;
     m.add_class::<vector::PyVectorEnv>()?;
     m.add_class::<world::PyWorld>()?;

@@ -38,7 +38,7 @@ fn image_dict<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, image: &RenderedImag
     Ok(())
 }
 
-fn mesh_tuple<'py>(
+pub(crate) fn mesh_tuple<'py>(
     py: Python<'py>,
     mesh: &ColouredMesh,
 ) -> (

@@ -8,6 +8,25 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
+# A 5 × 7 room with a table, one robot with a small ERP camera and a TSDF map.
+ROOM = """Scene(
+    name: "python-room", seed: 1,
+    map: Ascii(["@@@@@@@", "@.....@", "@.....@", "@.....@", "@@@@@@@"]),
+    cell_size: 0.5, room_height: 2.5,
+    obstacles: [Box(min: (1.2, 0.9), max: (1.8, 1.4), height: 0.8, material: Wood)],
+    agents: Explicit([(start: (1, 1), goal: (3, 5))]),
+    fov: 3, policy: Pibt(), max_steps: 12,
+    cameras: [(name: "eye", mount: EveryAgent, height: 1.0, every: Ticks(1),
+               kind: Erp(width: 128, height: 64, views: None))],
+    mapping: (voxel: 0.05),
+)"""
+
+
+@pytest.fixture
+def room() -> str:
+    return ROOM
+
+
 @pytest.fixture
 def root() -> pathlib.Path:
     return ROOT

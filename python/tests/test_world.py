@@ -9,19 +9,6 @@ import pytest
 
 import panofleet
 
-ROOM = """Scene(
-    name: "python-room", seed: 1,
-    map: Ascii(["@@@@@@@", "@.....@", "@.....@", "@.....@", "@@@@@@@"]),
-    cell_size: 0.5, room_height: 2.5,
-    obstacles: [Box(min: (1.2, 0.9), max: (1.8, 1.4), height: 0.8, material: Wood)],
-    agents: Explicit([(start: (1, 1), goal: (3, 5))]),
-    fov: 3, policy: Pibt(), max_steps: 12,
-    cameras: [(name: "eye", mount: EveryAgent, height: 1.0, every: Ticks(1),
-               kind: Erp(width: 128, height: 64, views: None))],
-    mapping: (voxel: 0.05),
-)"""
-
-
 def test_a_scene_runs_to_the_same_trajectory_as_the_cli(root, tmp_path, cli):
     if cli is None:
         pytest.skip("no panofleet program built: set PANOFLEET_CLI or build target/release/panofleet")
@@ -66,8 +53,8 @@ def test_policies_can_be_swapped_and_runs_are_deterministic(root):
     assert a.world_hash() == b.world_hash()
 
 
-def test_frames_and_meshes_come_back_as_arrays():
-    world = panofleet.World(text=ROOM)
+def test_frames_and_meshes_come_back_as_arrays(room):
+    world = panofleet.World(text=room)
     world.tick()
     frames = world.frames()
     assert len(frames) == 1
@@ -98,8 +85,8 @@ def test_load_scene_describes_and_checks(root):
                              'policy: Nope(), fov: 3)')
 
 
-def test_mesh_errors_are_exceptions():
-    world = panofleet.World(text=ROOM)
+def test_mesh_errors_are_exceptions(room):
+    world = panofleet.World(text=room)
     with pytest.raises(ValueError, match="no map"):
         world.mesh("agent9")
     bad = panofleet.Mesh(np.zeros((3, 3), np.float32), np.array([[0, 1, 5]], np.uint32), np.zeros((3, 3), np.uint8))

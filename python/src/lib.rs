@@ -47,6 +47,24 @@ fn scene_of(path: Option<&str>, text: Option<&str>) -> PyResult<Scene> {
     scene.map_err(|e| SceneError::new_err(e.to_string()))
 }
 
+/// A scene with the caller's overrides of its seed and tick budget (checked again).
+fn scene_with(
+    path: Option<&str>,
+    text: Option<&str>,
+    seed: Option<u64>,
+    max_steps: Option<u32>,
+) -> PyResult<Scene> {
+    let mut scene = scene_of(path, text)?;
+    if let Some(s) = seed {
+        scene.seed = s;
+    }
+    if let Some(m) = max_steps {
+        scene.max_steps = m;
+        scene.validate_settings().map_err(sim_error)?;
+    }
+    Ok(scene)
+}
+
 /// An engine error on building or running a world.
 fn sim_error(e: impl std::fmt::Display) -> PyErr {
     SceneError::new_err(e.to_string())
@@ -57,34 +75,48 @@ fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-fn f32_bytes<'py>(py: Python<'py>, v: &[f32]) -> Bound<'py, PyBytes> {
-    PyBytes::new_with(py, v.len() * 4, |buf| {
-        for (chunk, x) in buf.chunks_exact_mut(4).zip(v) {
-            chunk.copy_from_slice(&x.to_le_bytes());
+/// `v` as little-endian bytes, written straight into a Python `bytes`.
+fn le_bytes<'py, T: Copy, const N: usize>(
+    py: Python<'py>,
+    v: &[T],
+    to_le: fn(T) -> [u8; N],
+) -> Bound<'py, PyBytes> {
+    PyBytes::new_with(py, v.len() * N, |buf| {
+        for (chunk, x) in buf.chunks_exact_mut(N).zip(v) {
+            chunk.copy_from_slice(&to_le(*x));
         }
         Ok(())
     })
     .expect("filling bytes cannot fail")
+}
+
+fn f32_bytes<'py>(py: Python<'py>, v: &[f32]) -> Bound<'py, PyBytes> {
+    le_bytes(py, v, f32::to_le_bytes)
 }
 
 fn u32_bytes<'py>(py: Python<'py>, v: &[u32]) -> Bound<'py, PyBytes> {
-    PyBytes::new_with(py, v.len() * 4, |buf| {
-        for (chunk, x) in buf.chunks_exact_mut(4).zip(v) {
-            chunk.copy_from_slice(&x.to_le_bytes());
-        }
-        Ok(())
-    })
-    .expect("filling bytes cannot fail")
+    le_bytes(py, v, u32::to_le_bytes)
 }
 
 fn i32_bytes<'py>(py: Python<'py>, v: &[i32]) -> Bound<'py, PyBytes> {
-    PyBytes::new_with(py, v.len() * 4, |buf| {
-        for (chunk, x) in buf.chunks_exact_mut(4).zip(v) {
-            chunk.copy_from_slice(&x.to_le_bytes());
-        }
-        Ok(())
-    })
-    .expect("filling bytes cannot fail")
+    le_bytes(py, v, i32::to_le_bytes)
+}
+
+/// One cell of every agent (its position or its goal) as (row, col) int32 bytes.
+fn agent_cells<'py>(
+    py: Python<'py>,
+    sim: &mut Sim,
+    cell: fn(&panofleet::engine::sim::AgentSnapshot) -> Cell,
+) -> Bound<'py, PyBytes> {
+    let v: Vec<i32> = sim
+        .agents()
+        .iter()
+        .flat_map(|a| {
+            let c = cell(a);
+            [c.row, c.col]
+        })
+        .collect();
+    i32_bytes(py, &v)
 }
 
 /// Checks a scene and describes it as JSON: name, seed, map size, agents with starts and
@@ -152,14 +184,7 @@ impl PyGridEnv {
         seed: Option<u64>,
         max_steps: Option<u32>,
     ) -> PyResult<Self> {
-        let mut scene = scene_of(path, text)?;
-        if let Some(s) = seed {
-            scene.seed = s;
-        }
-        if let Some(m) = max_steps {
-            scene.max_steps = m;
-            scene.validate_settings().map_err(sim_error)?;
-        }
+        let scene = scene_with(path, text, seed, max_steps)?;
         let layout = env::Layout::parse(observation).map_err(value_error)?;
         let inner = env::GridEnv::new(scene, layout, lifelong, threads).map_err(sim_error)?;
         let n = inner.num_agents();
@@ -307,26 +332,12 @@ impl PyGridEnv {
 
     /// (row, col) of every agent, int32 bytes (agents × 2).
     fn positions<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        let v: Vec<i32> = self
-            .inner
-            .sim()
-            .agents()
-            .iter()
-            .flat_map(|a| [a.position.row, a.position.col])
-            .collect();
-        i32_bytes(py, &v)
+        agent_cells(py, self.inner.sim(), |a| a.position)
     }
 
     /// (row, col) of every goal, int32 bytes (agents × 2).
     fn goals<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        let v: Vec<i32> = self
-            .inner
-            .sim()
-            .agents()
-            .iter()
-            .flat_map(|a| [a.goal.row, a.goal.col])
-            .collect();
-        i32_bytes(py, &v)
+        agent_cells(py, self.inner.sim(), |a| a.goal)
     }
 
     /// (height, width, blocked u8 bytes, agent id + 1 per cell u32 bytes, goals per cell u32

@@ -9,8 +9,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 use rayon::prelude::*;
 
-use crate::env::{GridEnv, Layout};
-use crate::{f32_bytes, scene_of, sim_error, value_error};
+use crate::env::{GridEnv, Layout, StepArrays};
+use crate::{f32_bytes, scene_with, sim_error, value_error};
 
 /// Seeds of world k are `seed + k × SEED_STRIDE + episode`.
 const SEED_STRIDE: u64 = 1_000_003;
@@ -36,6 +36,14 @@ pub struct PyVectorEnv {
 }
 
 impl PyVectorEnv {
+    /// One per-agent array of every world, world after world.
+    fn stacked<T: Copy>(&self, pick: impl Fn(&StepArrays) -> &Vec<T>) -> Vec<T> {
+        self.envs
+            .iter()
+            .flat_map(|e| pick(e.arrays()).iter().copied())
+            .collect()
+    }
+
     fn reset_all(&mut self, seed: Option<u64>) -> Result<(), String> {
         if let Some(s) = seed {
             self.seed = s;
@@ -76,11 +84,7 @@ impl PyVectorEnv {
             )));
         }
         panofleet::engine::limits::check_threads("threads", threads).map_err(value_error)?;
-        let mut scene = scene_of(path, text)?;
-        if let Some(m) = max_steps {
-            scene.max_steps = m;
-            scene.validate_settings().map_err(sim_error)?;
-        }
+        let scene = scene_with(path, text, None, max_steps)?;
         let seed = seed.unwrap_or(scene.seed);
         let layout = Layout::parse(observation).map_err(value_error)?;
         let pool = rayon::ThreadPoolBuilder::new()
@@ -205,33 +209,18 @@ impl PyVectorEnv {
 
     /// Rewards of the last step (num_envs × agents, float32 bytes).
     fn rewards<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        let v: Vec<f32> = self
-            .envs
-            .iter()
-            .flat_map(|e| e.arrays().rewards.iter().copied())
-            .collect();
-        f32_bytes(py, &v)
+        f32_bytes(py, &self.stacked(|a| &a.rewards))
     }
 
     /// Agents on their goals (num_envs × agents, uint8 bytes; after an autoreset, the new
     /// episode's).
     fn on_goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        let v: Vec<u8> = self
-            .envs
-            .iter()
-            .flat_map(|e| e.arrays().on_goal.iter().copied())
-            .collect();
-        PyBytes::new(py, &v)
+        PyBytes::new(py, &self.stacked(|a| &a.on_goal))
     }
 
     /// Moves reverted in the last step (num_envs × agents, uint8 bytes).
     fn collided<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        let v: Vec<u8> = self
-            .envs
-            .iter()
-            .flat_map(|e| e.arrays().collided.iter().copied())
-            .collect();
-        PyBytes::new(py, &v)
+        PyBytes::new(py, &self.stacked(|a| &a.collided))
     }
 
     /// Per world, for the episode that ended in the last step (all zero where none ended):

@@ -16,7 +16,7 @@ use panofleet::reconstruction::{
 use panofleet::render::{CameraPose, RenderedImage};
 use panofleet::systems::metrics::{TrajectoryLog, summarize};
 
-use crate::{f32_bytes, i32_bytes, scene_of, sim_error, u32_bytes, value_error};
+use crate::{agent_cells, f32_bytes, i32_bytes, scene_with, sim_error, u32_bytes, value_error};
 
 /// A world running its scene's policy; see `panofleet.World`.
 #[pyclass(name = "World", module = "panofleet._native")]
@@ -156,17 +156,10 @@ impl PyWorld {
         threads: usize,
     ) -> PyResult<Self> {
         panofleet::engine::limits::check_threads("threads", threads).map_err(value_error)?;
-        let mut scene = scene_of(path, text)?;
+        let mut scene = scene_with(path, text, seed, max_steps)?;
         if let Some(p) = policy {
             scene.policy =
                 PolicySpec::parse(p).map_err(|e| value_error(format!("policy `{p}`: {e}")))?;
-        }
-        if let Some(s) = seed {
-            scene.seed = s;
-        }
-        if let Some(m) = max_steps {
-            scene.max_steps = m;
-            scene.validate_settings().map_err(sim_error)?;
         }
         let mut sim = py
             .detach(|| {
@@ -216,24 +209,12 @@ impl PyWorld {
 
     /// (row, col) of every agent, int32 bytes.
     fn positions<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        let v: Vec<i32> = self
-            .sim
-            .agents()
-            .iter()
-            .flat_map(|a| [a.position.row, a.position.col])
-            .collect();
-        i32_bytes(py, &v)
+        agent_cells(py, &mut self.sim, |a| a.position)
     }
 
     /// (row, col) of every goal, int32 bytes.
     fn goals<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        let v: Vec<i32> = self
-            .sim
-            .agents()
-            .iter()
-            .flat_map(|a| [a.goal.row, a.goal.col])
-            .collect();
-        i32_bytes(py, &v)
+        agent_cells(py, &mut self.sim, |a| a.goal)
     }
 
     /// Sets agent `agent`'s goal (row, col) between ticks (lifelong goals from Python).

@@ -301,6 +301,38 @@ impl NearestNeighbours {
         }
     }
 
+    /// Whether some point of the set lies closer than `radius` to `p`: a search pruned at the
+    /// radius, far cheaper than [`Self::distance`] for a query far from every point.
+    #[inline]
+    pub fn has_within(&self, p: Vec3, radius: f32) -> bool {
+        match &self.tree {
+            Some(t) => !t
+                .query(&p.to_array())
+                .nearest_n::<SquaredEuclidean<f32>>(std::num::NonZeroUsize::MIN)
+                .within(radius * radius)
+                .exclusive_boundaries()
+                .execute()
+                .is_empty(),
+            None => false,
+        }
+    }
+
+    /// The share of `queries` with a point of the set closer than `radius` (0 for no
+    /// queries), computed in parallel: precision or recall alone, without the distances.
+    pub fn share_within(&self, queries: &[Vec3], radius: f32, parallelism: &Parallelism) -> f64 {
+        if queries.is_empty() {
+            return 0.0;
+        }
+        const CHUNK: usize = 4096;
+        let mut hit = vec![false; queries.len()];
+        parallelism.for_each_chunk_mut(&mut hit, CHUNK, |ci, chunk| {
+            for (k, h) in chunk.iter_mut().enumerate() {
+                *h = self.has_within(queries[ci * CHUNK + k], radius);
+            }
+        });
+        hit.iter().filter(|h| **h).count() as f64 / queries.len() as f64
+    }
+
     /// Distances from every query point, computed in parallel (order kept).
     pub fn distances(&self, queries: &[Vec3], parallelism: &Parallelism) -> Vec<f32> {
         const CHUNK: usize = 4096;
@@ -314,6 +346,26 @@ impl NearestNeighbours {
     }
 }
 
+/// One direction of [`evaluate_points`]: the mean distance from `points` to the set `target`
+/// was built over (∞ for no points) and the share of `points` within `threshold` of it (0 for
+/// no points). From the prediction to the truth this is accuracy and precision; from the
+/// truth to the prediction, completeness and recall. A caller that needs one of the two pays
+/// for one set of queries (the other direction's can be most of an evaluation's time).
+pub fn one_way(
+    points: &[Vec3],
+    target: &NearestNeighbours,
+    threshold: f32,
+    parallelism: &Parallelism,
+) -> (f64, f64) {
+    if points.is_empty() {
+        return (f64::INFINITY, 0.0);
+    }
+    let d = target.distances(points, parallelism);
+    let mean = d.iter().map(|v| *v as f64).sum::<f64>() / d.len() as f64;
+    let share = d.iter().filter(|v| **v < threshold).count() as f64 / d.len() as f64;
+    (mean, share)
+}
+
 /// Metrics between two point sets.
 pub fn evaluate_points(
     predicted: &[Vec3],
@@ -324,24 +376,18 @@ pub fn evaluate_points(
     if ground_truth.is_empty() {
         return Err(EvalError::EmptyGroundTruth);
     }
-    let to_gt = NearestNeighbours::new(ground_truth).distances(predicted, parallelism);
-    let to_pred = NearestNeighbours::new(predicted).distances(ground_truth, parallelism);
-    let mean = |d: &[f32]| {
-        if d.is_empty() {
-            f64::INFINITY
-        } else {
-            d.iter().map(|v| *v as f64).sum::<f64>() / d.len() as f64
-        }
-    };
-    let share = |d: &[f32]| {
-        if d.is_empty() {
-            0.0
-        } else {
-            d.iter().filter(|v| **v < threshold).count() as f64 / d.len() as f64
-        }
-    };
-    let (accuracy, completeness) = (mean(&to_gt), mean(&to_pred));
-    let (precision, recall) = (share(&to_gt), share(&to_pred));
+    let (accuracy, precision) = one_way(
+        predicted,
+        &NearestNeighbours::new(ground_truth),
+        threshold,
+        parallelism,
+    );
+    let (completeness, recall) = one_way(
+        ground_truth,
+        &NearestNeighbours::new(predicted),
+        threshold,
+        parallelism,
+    );
     let fscore = if precision + recall > 0.0 {
         2.0 * precision * recall / (precision + recall)
     } else {
@@ -545,6 +591,32 @@ mod tests {
         assert!((r.completeness - 0.125).abs() < 0.02, "{r:?}");
         let json = serde_json::to_string(&r).unwrap();
         assert!(json.contains("\"fscore\""));
+    }
+
+    #[test]
+    fn the_pruned_share_equals_the_share_of_exact_distances() {
+        // A plane's points against queries near it, on it, exactly at the radius and far
+        // away (the far ones are what the pruning saves).
+        let set = sample_surface(&plane(1.0, 1.0, 0.0), 4000.0, 1);
+        let tree = NearestNeighbours::new(&set);
+        let mut queries = sample_surface(&plane(1.5, 1.5, 0.03), 2000.0, 2);
+        queries.extend(sample_surface(&plane(1.0, 1.0, 9.0), 500.0, 3));
+        queries.push(set[0] + Vec3::new(0.0, 0.0, 0.05));
+        let par = Parallelism::with_threads(2);
+        let exact = tree.distances(&queries, &par);
+        for r in [0.01, 0.05, 0.2] {
+            let want = exact.iter().filter(|d| **d < r).count() as f64 / queries.len() as f64;
+            assert_eq!(tree.share_within(&queries, r, &par), want, "radius {r}");
+            assert_eq!(one_way(&queries, &tree, r, &par).1, want);
+        }
+        // Strictly closer: a point exactly at the radius is not within it.
+        assert!(!NearestNeighbours::new(&[Vec3::ZERO]).has_within(Vec3::new(0.0, 0.0, 0.5), 0.5));
+        assert!(NearestNeighbours::new(&[Vec3::ZERO]).has_within(Vec3::new(0.0, 0.0, 0.49), 0.5));
+        assert_eq!(
+            NearestNeighbours::new(&[]).share_within(&queries, 1.0, &par),
+            0.0
+        );
+        assert_eq!(tree.share_within(&[], 1.0, &par), 0.0);
     }
 
     #[test]

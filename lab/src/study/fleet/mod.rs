@@ -21,8 +21,8 @@ use panofleet_explore::Exploration;
 use panofleet_explore::picture::exploration_frame;
 use panofleet_explore::spec::{ExplorePlanner, MissionSpec, mission_spec};
 use panofleet_mapping::{FleetMaps, MapOwner, ground_truth_mesh};
-use panofleet_reconstruction::evaluation::{evaluate_points, mesh_points};
-use panofleet_reconstruction::{EvalOptions, MeshOptions, Sampling, evaluate_meshes, extract_mesh};
+use panofleet_reconstruction::evaluation::{NearestNeighbours, mesh_points};
+use panofleet_reconstruction::{EvalOptions, MeshOptions, Sampling, extract_mesh};
 use panofleet_render::topdown;
 use panofleet_systems::metrics::validation::{GoalRule, validate_episode};
 use panofleet_systems::metrics::{TrajectoryLog, summarize};
@@ -354,22 +354,20 @@ pub fn run_one(
             sampling: Sampling::Uniform { density: 2500.0 },
             ..EvalOptions::default()
         };
-        let precision = evaluate_meshes(&mesh, &ground_truth, None, &eval, &parallelism)
-            .map_err(|e| file_error(Path::new("evaluation"))(e.to_string()))?
-            .precision;
+        // One direction each: precision from the mesh's points to the truth's, recall from
+        // the visible truth to the mesh's (the two directions of `evaluate_meshes` would also
+        // measure the whole truth against the mesh, which nothing here reads: most of the
+        // evaluation's time).
+        let predicted = mesh_points(&mesh, &eval);
+        let truth = mesh_points(&ground_truth, &eval);
+        let precision =
+            NearestNeighbours::new(&truth).share_within(&predicted, eval.threshold, &parallelism);
         let target = &sim.resource::<Exploration>().target;
-        let recall = if target.points.is_empty() {
-            0.0
-        } else {
-            evaluate_points(
-                &mesh_points(&mesh, &eval),
-                &target.points,
-                eval.threshold,
-                &parallelism,
-            )
-            .map_err(|e| file_error(Path::new("evaluation"))(e.to_string()))?
-            .recall
-        };
+        let recall = NearestNeighbours::new(&predicted).share_within(
+            &target.points,
+            eval.threshold,
+            &parallelism,
+        );
         (precision, recall)
     };
     if let Some(path) = mesh_path {

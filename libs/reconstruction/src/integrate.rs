@@ -24,6 +24,7 @@
 use glam::{Vec3, Vec3A};
 use panofleet_engine::resources::Parallelism;
 use serde::{Deserialize, Serialize};
+use wide::f32x8;
 
 use super::frame::{DepthFrame, FrameError, Projection, WorldToCamera};
 use super::volume::{BLOCK_SIDE, BlockKey, TsdfVolume, VoxelBlock, voxel_index};
@@ -197,6 +198,35 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
         a = PI - a;
     }
     if y < 0.0 { -a } else { a }
+}
+
+/// [`fast_atan2`] of eight lanes at once, bit for bit the scalar result in every lane: the
+/// same operations in the same order, the branches as selects; lanes with both arguments 0
+/// (or NaN) take the scalar function's special values.
+#[inline]
+fn fast_atan2_x8(y: f32x8, x: f32x8) -> f32x8 {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let swap = ay.simd_gt(ax);
+    let num = swap.select(ax, ay);
+    let den = swap.select(ay, ax);
+    let t = num / den;
+    let t2 = t * t;
+    let c = |v: f32| f32x8::splat(v);
+    let mut a = t
+        * (c(0.999_866)
+            + t2 * (c(-0.330_299_5)
+                + t2 * (c(0.180_141) + t2 * (c(-0.085_133) + t2 * c(0.020_835_1)))));
+    a = swap.select(c(FRAC_PI_2) - a, a);
+    a = x.simd_lt(f32x8::ZERO).select(c(PI) - a, a);
+    let mut out = y.simd_lt(f32x8::ZERO).select(-a, a).to_array();
+    let (dens, xs, ys) = (den.to_array(), x.to_array(), y.to_array());
+    for k in 0..8 {
+        if !(dens[k] > 0.0) {
+            out[k] = fast_atan2(ys[k], xs[k]);
+        }
+    }
+    f32x8::from_array(out)
 }
 
 /// The frame's usable pixels: depth where it is valid, unmasked and within
@@ -586,31 +616,42 @@ impl UpdateContext<'_> {
     fn update_erp(&self, key: BlockKey, block: &mut VoxelBlock, w: usize, h: usize) -> usize {
         let (p0, ax, ay, az) = self.block_frame(key);
         let (fw, fh) = (w as f32, h as f32);
-        let col_scale = std::f32::consts::FRAC_1_PI * 0.5 * fw;
-        let row_scale = -std::f32::consts::FRAC_1_PI * fh;
+        let col_scale = f32x8::splat(std::f32::consts::FRAC_1_PI * 0.5 * fw);
+        let row_scale = f32x8::splat(-std::f32::consts::FRAC_1_PI * fh);
+        let (col_mid, row_mid) = (f32x8::splat(0.5 * fw), f32x8::splat(0.5 * fh));
         let trunc = self.trunc;
+        let xs = f32x8::from_array(std::array::from_fn(|x| x as f32));
+        let (step_x, step_y, step_z) = (
+            f32x8::splat(ax.x) * xs,
+            f32x8::splat(ax.y) * xs,
+            f32x8::splat(ax.z) * xs,
+        );
         let mut changed = 0;
         for z in 0..BLOCK_SIDE {
             for y in 0..BLOCK_SIDE {
+                // One row of the block's voxels at once (BLOCK_SIDE = 8 lanes): the same
+                // operations, in the same order, as one voxel at a time.
                 let row_base = p0 + ay * y as f32 + az * z as f32;
+                let px = f32x8::splat(row_base.x) + step_x;
+                let py = f32x8::splat(row_base.y) + step_y;
+                let pz = f32x8::splat(row_base.z) + step_z;
+                let horizontal2 = px * px + pz * pz;
+                let range = (horizontal2 + py * py).sqrt().to_array();
+                let lon = fast_atan2_x8(px, pz);
+                let lat = fast_atan2_x8(-py, horizontal2.sqrt());
+                // Pixel coordinates + 0.5: truncation gives the nearest pixel.
+                let col = (lon * col_scale + col_mid).to_array();
+                let row = (lat * row_scale + row_mid).to_array();
                 for x in 0..BLOCK_SIDE {
-                    let p = row_base + ax * x as f32;
-                    let horizontal2 = p.x * p.x + p.z * p.z;
-                    let range = (horizontal2 + p.y * p.y).sqrt();
-                    if !(range > 0.0) {
+                    if !(range[x] > 0.0) {
                         continue;
                     }
-                    let lon = fast_atan2(p.x, p.z);
-                    let lat = fast_atan2(-p.y, horizontal2.sqrt());
-                    // Pixel coordinates + 0.5: truncation gives the nearest pixel.
-                    let col = lon * col_scale + 0.5 * fw;
-                    let row = lat * row_scale + 0.5 * fh;
-                    let c = col as usize;
+                    let c = col[x] as usize;
                     let c = if c >= w { c - w } else { c };
-                    let r = (row as usize).min(h - 1);
+                    let r = (row[x] as usize).min(h - 1);
                     let pixel = r * w + c;
                     let d = self.pixels[pixel].depth;
-                    let sdf = d - range;
+                    let sdf = d - range[x];
                     if !(d > 0.0) || sdf < -trunc {
                         continue;
                     }
@@ -740,6 +781,47 @@ mod tests {
             yaw: 0.0,
         });
         (Projection::Pinhole(k), pose, vec![depth; 32 * 24])
+    }
+
+    #[test]
+    fn fast_atan2_x8_is_the_scalar_fast_atan2_bit_for_bit() {
+        let specials = [0.0f32, -0.0, 1e-30, -1e-30, 1.0, -1.0, 3.5, -7.25, f32::NAN];
+        let mut ys = Vec::new();
+        let mut xs = Vec::new();
+        for &y in &specials {
+            for &x in &specials {
+                ys.push(y);
+                xs.push(x);
+            }
+        }
+        for i in 0..4000 {
+            let a = (i as f32 * 0.618_034).sin() * 5.0;
+            let b = (i as f32 * 0.414_213).cos() * 5.0;
+            ys.push(a);
+            xs.push(b);
+        }
+        while ys.len() % 8 != 0 {
+            ys.push(0.5);
+            xs.push(0.25);
+        }
+        for (yc, xc) in ys.chunks(8).zip(xs.chunks(8)) {
+            let got = fast_atan2_x8(
+                f32x8::from_array(yc.try_into().unwrap()),
+                f32x8::from_array(xc.try_into().unwrap()),
+            )
+            .to_array();
+            for k in 0..8 {
+                let want = fast_atan2(yc[k], xc[k]);
+                assert!(
+                    got[k].to_bits() == want.to_bits() || (got[k].is_nan() && want.is_nan()),
+                    "atan2({}, {}): {} vs {}",
+                    yc[k],
+                    xc[k],
+                    got[k],
+                    want
+                );
+            }
+        }
     }
 
     #[test]

@@ -324,8 +324,9 @@ impl SweptFrame {
     #[inline]
     fn sample(&self, col: f32, row: f32) -> Option<f32> {
         let (w, h) = (self.width as i64, self.height as i64);
-        if !self.wraps()
-            && !(col >= 0.0 && row >= 0.0 && col <= (w - 1) as f32 && row <= (h - 1) as f32)
+        // NaN coordinates fail every comparison, so they land outside.
+        if !(self.wraps()
+            || (col >= 0.0 && row >= 0.0 && col <= (w - 1) as f32 && row <= (h - 1) as f32))
         {
             return None;
         }

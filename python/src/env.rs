@@ -142,8 +142,10 @@ impl GridEnv {
             reached_before: Vec::new(),
             returns: Vec::new(),
         };
-        // Built once here so that a scene the engine refuses fails at construction.
+        // Built once here so that a scene the engine refuses fails at construction; the
+        // first reset without a seed then plays this same seed.
         env.reset(None)?;
+        env.episodes = 0;
         Ok(env)
     }
 

@@ -117,6 +117,14 @@ def test_same_seed_same_arrays():
     assert ha != hc
 
 
+def test_the_first_reset_plays_the_constructor_seed():
+    a = panofleet.ParallelEnv(**POGEMA_64)
+    a.reset()
+    b = panofleet.ParallelEnv(**POGEMA_64)
+    b.reset(seed=POGEMA_64["seed"])
+    assert np.array_equal(a.positions(), b.positions()) and a.world_hash() == b.world_hash()
+
+
 def test_reset_without_a_seed_counts_on_from_the_last():
     env = panofleet.ParallelEnv(**POGEMA_64)
     env.reset(seed=20)

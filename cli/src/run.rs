@@ -169,6 +169,7 @@ pub fn run(args: RunArgs, w: &mut dyn Write) -> Result<(), CliError> {
             summary.soc_ratio()
         );
         outln!(w, "makespan     {}", summary.makespan);
+        outln!(w, "goals        {} reached", summary.goals_reached);
         outln!(
             w,
             "collisions   {} grid, {} physical",

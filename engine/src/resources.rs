@@ -121,6 +121,17 @@ pub enum EpisodeEnd {
     Coverage(f64),
 }
 
+/// Where goals come from once the episode runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum GoalSource {
+    /// Each agent keeps the goal it starts with (one-shot MAPF).
+    #[default]
+    Fixed,
+    /// An agent that reaches its goal is given a new one, uniform over the other free cells
+    /// it can reach, from its own seeded stream (lifelong MAPF; `systems::goals`).
+    Lifelong,
+}
+
 /// Where the episode stands.
 #[derive(Resource, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct EpisodeState {

@@ -1,12 +1,11 @@
 //! The grid environment behind `panofleet.ParallelEnv`, the Gymnasium views and the vector
 //! environment: one scene's world whose actions come from Python, observations built for the
-//! state each step leaves, and lifelong goals for `on_target="restart"`.
+//! state each step leaves; `on_target="restart"` is the engine's lifelong goals
+//! (`goals: Lifelong`).
 
 use bevy_ecs::prelude::*;
-use panofleet::engine::rng::{StreamRng, stream};
 use panofleet::prelude::*;
 use panofleet::systems::observation::{Observations, observe_between_ticks};
-use rand::RngExt;
 
 /// The actions Python chose for the next tick, one per agent id.
 #[derive(Resource, Default)]
@@ -101,11 +100,6 @@ pub struct GridEnv {
     base_seed: u64,
     episodes: u64,
     sim: Option<Sim>,
-    goal_rngs: Vec<StreamRng>,
-    /// Component label of every free cell (u32::MAX for blocked), and the free cells of
-    /// each component, for lifelong goals.
-    component: Vec<u32>,
-    component_cells: Vec<Vec<Cell>>,
     arrays: StepArrays,
     reached_before: Vec<u32>,
     /// Sum of each agent's rewards over the episode.
@@ -124,7 +118,10 @@ impl GridEnv {
         panofleet::engine::limits::check_threads("threads", threads)?;
         scene.policy = PolicySpec::parse("External()")?;
         if lifelong {
+            // The engine's lifelong goals (systems::goals): a new goal on every arrival.
+            scene.goals = GoalSource::Lifelong;
             scene.end = EpisodeEnd::TickBudget;
+            scene.validate_settings().map_err(|e| e.to_string())?;
         }
         let base_seed = scene.seed;
         let mut env = Self {
@@ -135,9 +132,6 @@ impl GridEnv {
             base_seed,
             episodes: 0,
             sim: None,
-            goal_rngs: Vec::new(),
-            component: Vec::new(),
-            component_cells: Vec::new(),
             arrays: StepArrays::default(),
             reached_before: Vec::new(),
             returns: Vec::new(),
@@ -167,20 +161,11 @@ impl GridEnv {
             .map_err(|e| e.to_string())?;
         self.sim = Some(sim);
         let n = self.num_agents();
-        self.goal_rngs = (0..n)
-            .map(|i| stream(scene.seed, "python.lifelong_goals", i as u64))
-            .collect();
-        if self.lifelong {
-            self.label_components();
-        }
         self.reached_before = vec![0; n];
         self.returns = vec![0.0; n];
         self.arrays.rewards = vec![0.0; n];
         self.arrays.collided = vec![0; n];
         self.arrays.reached = vec![0; n];
-        if self.lifelong {
-            self.hand_out_goals();
-        }
         self.observe()
     }
 
@@ -285,9 +270,6 @@ impl GridEnv {
             *out = now.saturating_sub(*before).min(255) as u8;
         }
         self.reached_before = reached;
-        if self.lifelong && !self.episode().done {
-            self.hand_out_goals();
-        }
         self.observe()
     }
 
@@ -296,71 +278,6 @@ impl GridEnv {
     pub fn set_step_outcome(&mut self, rewards: Vec<f32>, collided: Vec<u8>) {
         self.arrays.rewards = rewards;
         self.arrays.collided = collided;
-    }
-
-    /// Lifelong goals: every agent standing on its goal draws a new one, uniformly among the
-    /// other free cells it can reach, from its own seeded stream.
-    fn hand_out_goals(&mut self) {
-        let sim = self.sim.as_mut().expect("built");
-        let width = sim.resource::<OccupancyGrid>().map.width() as i64;
-        let world = sim.world_mut();
-        let mut q = world.query::<(&AgentId, &GridPos, &mut Goal)>();
-        for (id, pos, mut goal) in q.iter_mut(world) {
-            if pos.0 != goal.0 {
-                continue;
-            }
-            let k = pos.0.row as i64 * width + pos.0.col as i64;
-            let Some(&label) = usize::try_from(k).ok().and_then(|k| self.component.get(k)) else {
-                continue;
-            };
-            let Some(cells) = self.component_cells.get(label as usize) else {
-                continue;
-            };
-            if cells.len() < 2 {
-                continue;
-            }
-            let rng = &mut self.goal_rngs[id.0 as usize];
-            // Uniform over the component without the agent's own cell.
-            let k = rng.random_range(0..cells.len() as u32 - 1) as usize;
-            let own = cells.binary_search(&pos.0).unwrap_or(0);
-            let pick = if k >= own { k + 1 } else { k };
-            goal.0 = cells[pick];
-        }
-    }
-
-    /// Labels the 4-connected components of the free cells.
-    fn label_components(&mut self) {
-        let map = self.sim_ref().resource::<OccupancyGrid>().map.clone();
-        let mut label = vec![u32::MAX; map.len()];
-        let mut cells_of: Vec<Vec<Cell>> = Vec::new();
-        let mut queue = std::collections::VecDeque::new();
-        for start in 0..map.len() {
-            if map.blocked()[start] || label[start] != u32::MAX {
-                continue;
-            }
-            let id = cells_of.len() as u32;
-            let mut cells = Vec::new();
-            label[start] = id;
-            queue.push_back(start);
-            while let Some(i) = queue.pop_front() {
-                let c = map.cell(i);
-                cells.push(c);
-                for (dr, dc) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
-                    let nb = Cell::new(c.row + dr, c.col + dc);
-                    if map.contains(nb) {
-                        let j = map.index(nb);
-                        if !map.blocked()[j] && label[j] == u32::MAX {
-                            label[j] = id;
-                            queue.push_back(j);
-                        }
-                    }
-                }
-            }
-            cells.sort();
-            cells_of.push(cells);
-        }
-        self.component = label;
-        self.component_cells = cells_of;
     }
 
     /// Builds the observations of the state the world is in.

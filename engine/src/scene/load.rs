@@ -107,6 +107,7 @@ impl Scene {
             rewards: RewardTable::default(),
             max_steps: 256,
             end: Default::default(),
+            goals: Default::default(),
             mission: None,
             robot: Default::default(),
             cell_size: 1.0,

@@ -8,7 +8,7 @@ use serde::{Deserialize, Deserializer};
 use crate::components::Material;
 use crate::fov::Fov;
 use crate::grid::{Cell, GridMap};
-use crate::resources::{Boundary, EpisodeEnd, RewardTable, RobotModel};
+use crate::resources::{Boundary, EpisodeEnd, GoalSource, RewardTable, RobotModel};
 
 /// A scenario: everything needed to build a world and run an episode.
 #[derive(Clone, Debug, Deserialize)]
@@ -43,6 +43,10 @@ pub struct Scene {
     /// their whole budget) or `Coverage(0.95)` (an exploration mission's coverage target).
     #[serde(default)]
     pub end: EpisodeEnd,
+    /// Where goals come from as the episode runs: `Fixed` (the default) or `Lifelong` (a new
+    /// goal on every arrival; needs `end: TickBudget`).
+    #[serde(default)]
+    pub goals: GoalSource,
     /// What the fleet is for beyond its scene goals, e.g. `Explore(planner: Frontier)`
     /// (docs/fleet.md).
     #[serde(default)]

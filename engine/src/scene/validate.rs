@@ -5,7 +5,7 @@
 use super::SceneError;
 use super::model::{ObstacleSpec, Scene};
 use crate::limits;
-use crate::resources::{EpisodeEnd, RobotModel};
+use crate::resources::{EpisodeEnd, GoalSource, RobotModel};
 
 impl Scene {
     /// Checks the settings that do not need the map (done at load; call it again after
@@ -16,7 +16,31 @@ impl Scene {
         self.validate_robot()?;
         self.validate_obstacles()?;
         self.validate_rewards()?;
-        self.validate_end()
+        self.validate_end()?;
+        self.validate_goals()
+    }
+
+    /// Lifelong goals run a tick budget (every arrival brings a new goal, so the fleet never
+    /// stands on all of its goals at once) and leave goal-giving to no mission.
+    fn validate_goals(&self) -> Result<(), SceneError> {
+        if self.goals != GoalSource::Lifelong {
+            return Ok(());
+        }
+        if self.end != EpisodeEnd::TickBudget {
+            return Err(self.error(
+                "goals",
+                "lifelong goals need the episode to run its tick budget",
+                "add `end: TickBudget` (and set `max_steps`)",
+            ));
+        }
+        if self.mission.is_some() {
+            return Err(self.error(
+                "goals",
+                "the mission already hands out the goals",
+                "drop `goals: Lifelong` or the `mission`",
+            ));
+        }
+        Ok(())
     }
 
     /// A coverage end: a share of the surface, measured by a mission on a map. (The `mission`

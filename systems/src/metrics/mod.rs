@@ -102,6 +102,10 @@ pub struct EpisodeSummary {
     pub soc_lower_bound: u64,
     /// Request-reply pairs over the episode.
     pub comm_pairs: u64,
+    /// Goals reached over the episode, summed over agents (arrivals; with lifelong goals,
+    /// the fleet's throughput).
+    #[serde(default)]
+    pub goals_reached: u64,
     /// Moves reverted by the grid rules.
     pub grid_collisions: u64,
     /// Body contacts found by the physics check.
@@ -193,6 +197,7 @@ pub fn summarize(sim: &mut Sim) -> EpisodeSummary {
             .world()
             .get_resource::<CommunicationLog>()
             .map_or(0, |c| c.total_pairs),
+        goals_reached: agents.iter().map(|a| a.stats.goals_reached as u64).sum(),
         grid_collisions,
         physical_collisions: physical,
         step_time_us: timing.mean().as_secs_f64() * 1e6,

@@ -505,3 +505,47 @@ fn lacam_replans_from_where_the_agents_stand_when_a_goal_changes() {
     assert_eq!(report.replans, 1, "only the goal change made it plan again");
     assert!(report.solved);
 }
+
+/// A lifelong scene (`goals: Lifelong`, `end: TickBudget`) on a warehouse-like room.
+fn lifelong_scene(policy: &str) -> String {
+    format!(
+        "Scene(seed: 5, map: Ascii([\"..........\", \".@@..@@...\", \"..........\", \".@@..@@...\", \"..........\"]), \
+         agents: Random(6), fov: 3, policy: {policy}, max_steps: 120, end: TickBudget, goals: Lifelong, \
+         physics: (enabled: false))"
+    )
+}
+
+#[test]
+fn lifelong_goals_keep_every_agent_busy_and_are_the_same_each_run() {
+    for policy in ["Pibt(swap: true)", "Lacam()"] {
+        let run = || {
+            let mut sim = panofleet::testkit::from_ron(&lifelong_scene(policy)).unwrap();
+            assert_eq!(sim.run_to_end(), 120, "{policy}: the budget is run whole");
+            let reached: Vec<u32> = sim.agents().iter().map(|a| a.stats.goals_reached).collect();
+            (reached, sim.world_hash())
+        };
+        let (reached, hash) = run();
+        // 6 agents on a 5 × 10 room for 120 ticks: every agent reaches several goals.
+        assert!(reached.iter().all(|r| *r >= 3), "{policy}: {reached:?}");
+        assert_eq!(run().1, hash, "{policy}: same scene and seed, same world");
+    }
+    // Each new goal is a free cell other than the one the agent stands on.
+    let mut sim = panofleet::testkit::from_ron(&lifelong_scene("Pibt(swap: true)")).unwrap();
+    for _ in 0..60 {
+        sim.tick();
+        let map = sim.resource::<OccupancyGrid>().map.clone();
+        for a in sim.agents() {
+            assert!(map.is_free(a.goal), "goal {:?} is blocked", a.goal);
+        }
+    }
+}
+
+#[test]
+fn lifelong_goals_need_a_tick_budget_and_no_mission() {
+    let text = lifelong_scene("Pibt()").replace("end: TickBudget, ", "");
+    let err = Scene::from_ron(&text, None).unwrap_err().to_string();
+    assert!(
+        err.contains("goals") && err.contains("end: TickBudget"),
+        "{err}"
+    );
+}

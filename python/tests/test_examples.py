@@ -39,3 +39,15 @@ def test_mesh_view_writes_a_ply_and_scores_it(root, tmp_path):
     out = run(root, tmp_path, "mesh_view.py", "--ticks", "12", "--out", str(tmp_path / "map.ply"))
     assert "F-score" in out
     assert (tmp_path / "map.ply").read_bytes().startswith(b"ply")
+
+
+def test_the_readme_python_example_runs(root, tmp_path):
+    text = (root / "README.md").read_text()
+    start = text.index("```python\nimport numpy as np\nimport panofleet")
+    code = text[start + len("```python\n"):text.index("```", start + 10)]
+    script = tmp_path / "readme_example.py"
+    script.write_text(code)
+    done = subprocess.run([sys.executable, str(script)], cwd=root, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert "'agents': 64" in done.stdout and "(30, 8, 2)" in done.stdout

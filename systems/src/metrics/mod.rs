@@ -103,8 +103,9 @@ pub struct EpisodeSummary {
     /// Request-reply pairs over the episode.
     pub comm_pairs: u64,
     /// Goals reached over the episode, summed over agents (arrivals; with lifelong goals,
-    /// the fleet's throughput).
-    #[serde(default)]
+    /// the fleet's throughput; left out of records when 0, so lines written before it
+    /// existed read and write as they were).
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub goals_reached: u64,
     /// Moves reverted by the grid rules.
     pub grid_collisions: u64,

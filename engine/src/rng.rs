@@ -39,6 +39,14 @@ pub fn stream(seed: u64, purpose: &str, id: u64) -> StreamRng {
     ChaCha8Rng::from_seed(bytes)
 }
 
+/// One [`stream`] for `purpose` per agent id `0..agents` (per-agent tie-breaks, exploration,
+/// random actions, lifelong goals).
+pub fn agent_streams(seed: u64, purpose: &str, agents: usize) -> Vec<StreamRng> {
+    (0..agents)
+        .map(|i| stream(seed, purpose, i as u64))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,7 +7,7 @@
 
 use bevy_ecs::prelude::*;
 use panofleet_engine::prelude::*;
-use panofleet_engine::rng::{StreamRng, stream};
+use panofleet_engine::rng::{StreamRng, agent_streams};
 use rand::RngExt;
 
 /// Hands out lifelong goals when the scene asks for them.
@@ -35,9 +35,7 @@ impl Plugin for GoalsPlugin {
         let seed = sim.scene().seed;
         let n = sim.instance().agents.starts.len();
         sim.insert_resource(LifelongGoals {
-            rngs: (0..n)
-                .map(|i| stream(seed, "goals.lifelong", i as u64))
-                .collect(),
+            rngs: agent_streams(seed, "goals.lifelong", n),
             version: None,
             component: Vec::new(),
             cells: Vec::new(),

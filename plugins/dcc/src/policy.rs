@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use bevy_ecs::prelude::*;
 use panofleet_engine::prelude::*;
-use panofleet_engine::rng::{StreamRng, stream};
+use panofleet_engine::rng::{StreamRng, agent_streams};
 use panofleet_pibt::{ActionOrdering, CollisionShield, ShieldConfig};
 use panofleet_systems::communication::{CommunicationLog, CommunicationScope};
 use panofleet_systems::metrics::ShieldStats;
@@ -405,9 +405,7 @@ impl Plugin for DccPlugin {
                 DccRole::Acts => self.epsilon,
                 DccRole::Observes => 0.0,
             },
-            explore: (0..n)
-                .map(|i| stream(seed, "dcc.explore", i as u64))
-                .collect(),
+            explore: agent_streams(seed, "dcc.explore", n),
             hidden_in: Vec::new(),
             last_actions: Vec::new(),
             buffers: DccBuffers::default(),

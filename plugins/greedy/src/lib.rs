@@ -5,7 +5,7 @@
 
 use bevy_ecs::prelude::*;
 use panofleet_engine::prelude::*;
-use panofleet_engine::rng::{StreamRng, stream};
+use panofleet_engine::rng::{StreamRng, agent_streams};
 use rand::RngExt;
 use serde::Deserialize;
 
@@ -71,9 +71,7 @@ impl Plugin for GreedyPlugin {
     fn build(&self, sim: &mut SimBuilder) -> Result<(), SimError> {
         let seed = sim.scene().seed;
         let n = sim.instance().agents.starts.len();
-        let rngs = (0..n)
-            .map(|i| stream(seed, "greedy.tiebreak", i as u64))
-            .collect();
+        let rngs = agent_streams(seed, "greedy.tiebreak", n);
         sim.insert_resource(GreedyState {
             settings: self.settings,
             rngs,

@@ -4,7 +4,7 @@
 
 use bevy_ecs::prelude::*;
 use panofleet_engine::prelude::*;
-use panofleet_engine::rng::{StreamRng, stream};
+use panofleet_engine::rng::{StreamRng, agent_streams};
 use rand::RngExt;
 use serde::Deserialize;
 
@@ -62,9 +62,7 @@ impl Plugin for RandomPlugin {
         let seed = sim.scene().seed;
         let n = sim.instance().agents.starts.len();
         sim.insert_resource(RandomState {
-            rngs: (0..n)
-                .map(|i| stream(seed, "random.actions", i as u64))
-                .collect(),
+            rngs: agent_streams(seed, "random.actions", n),
         });
         if self.settings.observe {
             sim.enable_observations();

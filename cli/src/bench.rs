@@ -8,9 +8,8 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::CliError;
-use panofleet_engine::io::{Input, check_output_folder};
 use panofleet_engine::limits;
-use panofleet_lab::bench::{BenchConfig, Suite, spec, suite};
+use panofleet_lab::bench::{BenchConfig, Suite, SuiteChoice, spec};
 
 /// Arguments of `panofleet bench`.
 #[derive(Args, Debug)]
@@ -82,118 +81,23 @@ pub struct BenchArgs {
     quiet: bool,
 }
 
-fn parse_sizes(text: &str) -> Result<Vec<u32>, CliError> {
-    let v = spec::parse_counts("--sizes", text, "40,80")?;
-    v.into_iter()
-        .map(|s| {
-            u32::try_from(s)
-                .ok()
-                .filter(|s| *s as u64 <= limits::BENCH_MAP_SIDE)
-                .ok_or_else(|| {
-                    CliError::Usage(format!(
-                        "--sizes: {s} is more than the limit of {} cells a side (a map of at most {} cells); use smaller maps",
-                        limits::BENCH_MAP_SIDE,
-                        limits::MAP_CELLS
-                    ))
-                })
-        })
-        .collect()
-}
-
 /// Turns the arguments into a sweep.
 pub fn config(args: &BenchArgs) -> Result<BenchConfig, CliError> {
-    let data = args.data.clone().unwrap_or_else(spec::default_data_dir);
-    let suite_name = match args.suite.as_deref() {
-        Some(s) => s.to_ascii_lowercase(),
-        None if !args.map.is_empty() || !args.scen.is_empty() => "movingai".into(),
-        None if args.density.is_some() => "random".into(),
-        None => "dcc-testset".into(),
-    };
-    // MovingAI maps and scenarios given as files need no data folder.
-    let all_files = args
-        .map
-        .iter()
-        .chain(&args.scen)
-        .all(|f| std::path::Path::new(f).is_file());
-    let needs_data = suite_name == "dcc-testset"
-        || suite_name == "pogema"
-        || (suite_name == "movingai" && (args.map.is_empty() || !all_files));
-    if needs_data && !data.is_dir() {
-        return Err(CliError::Usage(format!(
-            "--data {}: the data folder does not exist; pass --data DIR (the folder holding dcc-testset/, movingai/ and pogema/) or set PANOFLEET_SHARED",
-            data.display()
-        )));
-    }
-    let reject = |flag: &str, given: bool| -> Result<(), CliError> {
-        if given {
-            Err(CliError::Usage(format!(
-                "{flag} does not apply to the {suite_name} suite; drop it or choose the suite it belongs to"
-            )))
-        } else {
-            Ok(())
-        }
-    };
-    if suite_name != "pogema" {
-        reject("--sets", args.sets.is_some())?;
-    }
-    let suite = match suite_name.as_str() {
-        "dcc-testset" | "dcc" => {
-            reject("--map", !args.map.is_empty())?;
-            reject("--scen", !args.scen.is_empty())?;
-            reject("--density", args.density.is_some())?;
-            Suite::DccTestSet {
-                dir: data.join("dcc-testset"),
-                sizes: match &args.sizes {
-                    Some(s) => parse_sizes(s)?,
-                    None => vec![40, 80],
-                },
-            }
-        }
-        "movingai" => {
-            reject("--sizes", args.sizes.is_some())?;
-            reject("--density", args.density.is_some())?;
-            let maps = args
-                .map
-                .iter()
-                .map(|m| suite::resolve_movingai_file(&data, m, "map"))
-                .collect::<Result<Vec<_>, _>>()?;
-            let scens = args
-                .scen
-                .iter()
-                .map(|s| suite::resolve_movingai_file(&data, s, "scen"))
-                .collect::<Result<Vec<_>, _>>()?;
-            Suite::MovingAi { maps, scens }
-        }
-        "pogema" => {
-            reject("--map", !args.map.is_empty())?;
-            reject("--scen", !args.scen.is_empty())?;
-            reject("--sizes", args.sizes.is_some())?;
-            reject("--density", args.density.is_some())?;
-            Suite::Pogema {
-                dir: data.join("pogema"),
-                sets: match &args.sets {
-                    Some(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
-                    None => vec!["random".into()],
-                },
-            }
-        }
-        "random" => {
-            reject("--map", !args.map.is_empty())?;
-            reject("--scen", !args.scen.is_empty())?;
-            Suite::Random {
-                sizes: match &args.sizes {
-                    Some(s) => parse_sizes(s)?,
-                    None => vec![80],
-                },
-                density: args.density.unwrap_or(0.3),
-            }
-        }
-        other => {
-            return Err(CliError::Usage(format!(
-                "--suite {other}: unknown suite; use dcc-testset, movingai, random or pogema"
-            )));
-        }
-    };
+    let suite = Suite::choose(&SuiteChoice {
+        name: args.suite.clone(),
+        data: args.data.clone().unwrap_or_else(spec::default_data_dir),
+        sizes: match &args.sizes {
+            Some(s) => Some(spec::parse_counts("--sizes", s, "40,80")?),
+            None => None,
+        },
+        density: args.density,
+        sets: args
+            .sets
+            .as_ref()
+            .map(|s| s.split(',').map(|x| x.trim().to_string()).collect()),
+        maps: args.map.clone(),
+        scens: args.scen.clone(),
+    })?;
     let mut c = BenchConfig::new(suite, args.out.clone());
     c.policies = spec::split_policies(&args.policy)?;
     c.fovs = spec::parse_fovs(&args.fov)?;
@@ -240,14 +144,7 @@ pub fn config(args: &BenchArgs) -> Result<BenchConfig, CliError> {
 }
 
 pub fn run(args: BenchArgs, w: &mut dyn Write) -> Result<(), CliError> {
-    let data = args.data.clone().unwrap_or_else(spec::default_data_dir);
-    let mut inputs = vec![Input::new("data folder", &data)];
-    inputs.extend(
-        args.map
-            .iter()
-            .map(|m| Input::new("map", std::path::Path::new(m))),
-    );
-    check_output_folder(&args.out, &inputs)?;
+    // run_bench refuses an output folder that is one of the suite's inputs.
     let config = config(&args)?;
     let report = panofleet_lab::bench::run_bench(&config)?;
     let shard = config

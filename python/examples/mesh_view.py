@@ -21,6 +21,8 @@ def main() -> None:
     p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("map.ply"))
     p.add_argument("--show", action="store_true")
     args = p.parse_args()
+    if args.out is not None and args.out.resolve() == pathlib.Path(args.scene).resolve():
+        p.error("--out names the scene file: write the output elsewhere")
 
     import trimesh
 

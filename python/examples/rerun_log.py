@@ -24,6 +24,8 @@ def main() -> None:
     p.add_argument("--ticks", type=int, default=60, help="ticks to run at most")
     p.add_argument("--save", type=pathlib.Path, help="write an .rrd file instead of opening the viewer")
     args = p.parse_args()
+    if args.save is not None and args.save.resolve() == pathlib.Path(args.scene).resolve():
+        p.error("--save names the scene file: write the output elsewhere")
 
     rr.init("panofleet", spawn=args.save is None)
     if args.save is not None:
@@ -34,7 +36,7 @@ def main() -> None:
         if not world.tick():
             break
         rr.set_time("tick", sequence=tick + 1)
-        poses = world.trajectory().poses[-1]
+        poses = world.poses()
         rr.log("world/robots", rr.Points3D(np.c_[poses[:, :2], np.zeros(len(poses))], radii=0.1))
         for f in world.frames():
             if "rgb" not in f:

@@ -25,10 +25,6 @@ except ImportError:  # pragma: no cover - pettingzoo is an optional dependency
 import gymnasium
 from gymnasium import spaces
 
-ACTIONS = ("up", "down", "left", "right", "stay")
-"""Action indices: 0 up (row − 1), 1 down, 2 left (col − 1), 3 right, 4 stay."""
-
-
 def scene_arguments(scene=None, text=None, grid_config=None, **grid) -> Dict[str, Any]:
     """Where a world comes from: a scene file, scene text, a GridConfig, or GridConfig's
     keyword arguments (POGEMA's names)."""
@@ -143,10 +139,29 @@ class ParallelEnv(_ParallelBase):
     def max_num_agents(self) -> int:
         return len(self.possible_agents)
 
-    def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
+    # The episode bookkeeping the Gymnasium and POGEMA views share.
+    def _restart(self, seed: Optional[int]) -> None:
         self._core.reset(seed)
         self.agents = list(self.possible_agents)
         self._needs_reset = False
+
+    def _ended(self) -> bool:
+        """After a step: whether the episode ended (the agents are then gone)."""
+        if self._core.terminated or self._core.truncated:
+            self.agents = []
+            self._needs_reset = True
+            return True
+        return False
+
+    def _play(self, joint: bytes) -> None:
+        """One step of the whole fleet from action bytes (the engine's order)."""
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step(): the episode is over")
+        self._core.step(joint)
+        self._ended()
+
+    def reset(self, seed: Optional[int] = None, options: Optional[dict] = None):
+        self._restart(seed)
         obs = self._arrays.observations()
         on_goal = self._arrays.flags("on_goal")
         infos = {a: {"on_goal": bool(on_goal[i]), "collided": False, "reached": 0}
@@ -159,9 +174,7 @@ class ParallelEnv(_ParallelBase):
         # The action dict is read, the world stepped and the per-agent dicts built in Rust.
         rewards, terminations, truncations, infos = self._core.step_agents(actions)
         observations = dict(zip(self.agents, self._arrays.observations()))
-        if self._core.terminated or self._core.truncated:
-            self.agents = []
-            self._needs_reset = True
+        self._ended()
         return observations, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
@@ -231,9 +244,7 @@ class FleetGymEnv(gymnasium.Env):
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
         super().reset(seed=seed)
-        self._env._core.reset(seed)
-        self._env.agents = list(self._env.possible_agents)
-        self._env._needs_reset = False
+        self._env._restart(seed)
         return self._env._arrays.observations().copy(), self._info()
 
     def _info(self) -> dict:
@@ -241,15 +252,10 @@ class FleetGymEnv(gymnasium.Env):
         return {"on_goal": a.flags("on_goal"), "collided": a.flags("collided")}
 
     def step(self, action):
-        core = self._env._core
-        joint = np.asarray(action, dtype=np.uint8).reshape(-1)
-        core.step(joint.tobytes())
-        a = self._env._arrays
-        reward = float(a.rewards().sum())
-        term, trunc = core.terminated, core.truncated
-        if term or trunc:
-            self._env._needs_reset = True
-        return a.observations().copy(), reward, term, trunc, self._info()
+        self._env._play(np.asarray(action, dtype=np.uint8).reshape(-1).tobytes())
+        a, core = self._env._arrays, self._env._core
+        return (a.observations().copy(), float(a.rewards().sum()), core.terminated, core.truncated,
+                self._info())
 
     def render(self):
         return self._env.render()

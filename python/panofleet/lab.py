@@ -13,21 +13,23 @@ from .world import Mesh
 
 def bench(out, suite: str = "random", policies: Sequence[str] = ("Pibt()",), fovs: Sequence[int] = (9,),
           agents: Optional[Sequence[int]] = None, instances: Optional[Sequence[int]] = None,
-          sizes: Optional[Sequence[int]] = None, density: float = 0.3, data=None,
+          sizes: Optional[Sequence[int]] = None, density: Optional[float] = None, data=None,
           sets: Optional[Sequence[str]] = None, maps: Sequence = (), scens: Sequence = (),
           max_steps: Optional[int] = None, physics: bool = False, seed: int = 0, jobs: int = 1,
           plots: bool = False) -> dict:
     """Runs a sweep (suites × agent counts × policies × FOVs × instances) into the folder `out`
     and returns its report with the summary rows and every episode's record (the lines of
     `out/episodes.jsonl`). A second call with the same settings runs only what is missing;
-    other settings into the same folder are refused. Suites: "random" (sizes, density),
+    other settings into the same folder are refused, and so is an `out` that is one of the
+    suite's inputs. Suites: "random" (sizes, density 0.3 unless given),
     "dcc-testset" and "pogema" (read from `data`, the folder holding dcc-testset/ and
     pogema/), "movingai" (maps, scens). docs/benchmarking.md describes every field."""
     report = json.loads(_native.bench(
         str(out), suite=suite, policies=list(policies), fovs=[int(f) for f in fovs],
         agents=None if agents is None else [int(a) for a in agents],
         instances=None if instances is None else [int(i) for i in instances],
-        sizes=None if sizes is None else [int(s) for s in sizes], density=float(density),
+        sizes=None if sizes is None else [int(s) for s in sizes],
+        density=None if density is None else float(density),
         data=None if data is None else str(data), sets=None if sets is None else list(sets),
         maps=[str(m) for m in maps], scens=[str(s) for s in scens], max_steps=max_steps,
         physics=physics, seed=int(seed), jobs=int(jobs), plots=plots,

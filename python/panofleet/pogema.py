@@ -41,17 +41,13 @@ class PogemaEnv:
     def reset(self, seed: Optional[int] = None, **kwargs):
         if seed is None:
             seed = self.grid_config.seed
-        self._env._core.reset(seed)
-        self._env.agents = list(self._env.possible_agents)
-        self._env._needs_reset = False
+        self._env._restart(seed)
         obs = self._env._arrays.observations()
         return list(obs), [{} for _ in range(self.get_num_agents())]
 
     def step(self, actions):
-        joint = POGEMA_TO_ENGINE[np.asarray(actions, dtype=np.int64)]
-        core = self._env._core
-        core.step(joint.tobytes())
-        a = self._env._arrays
+        self._env._play(POGEMA_TO_ENGINE[np.asarray(actions, dtype=np.int64)].tobytes())
+        a, core = self._env._arrays, self._env._core
         n = self.get_num_agents()
         term, trunc = core.terminated, core.truncated
         rewards = a.rewards()

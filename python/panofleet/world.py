@@ -93,6 +93,10 @@ class World:
     def goals(self) -> np.ndarray:
         return np.frombuffer(self._core.goals(), dtype=np.int32).reshape(-1, 2)
 
+    def poses(self) -> np.ndarray:
+        """(x, y metres, heading radians) of every agent now, (agents, 3) float32."""
+        return np.frombuffer(self._core.poses(), dtype=np.float32).reshape(-1, 3)
+
     def set_goal(self, agent: int, row: int, col: int) -> None:
         self._core.set_goal(int(agent), int(row), int(col))
 

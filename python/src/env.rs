@@ -96,7 +96,6 @@ pub struct GridEnv {
     template: Scene,
     threads: usize,
     layout: Layout,
-    lifelong: bool,
     base_seed: u64,
     episodes: u64,
     sim: Option<Sim>,
@@ -128,7 +127,6 @@ impl GridEnv {
             template: scene,
             threads,
             layout,
-            lifelong,
             base_seed,
             episodes: 0,
             sim: None,
@@ -194,9 +192,9 @@ impl GridEnv {
         self.layout
     }
 
-    /// Whether goals are handed out anew as agents reach them.
+    /// Whether goals are handed out anew as agents reach them (the scene's, or set by `new`).
     pub fn lifelong(&self) -> bool {
-        self.lifelong
+        self.template.goals == GoalSource::Lifelong
     }
 
     /// What the last step (or reset) left.
@@ -242,24 +240,20 @@ impl GridEnv {
                 )
             })?);
         }
-        let sim = self.sim();
+        let sim = self.sim.as_mut().expect("built in new");
         sim.world_mut().resource_mut::<ExternalActions>().0 = chosen;
         sim.tick();
-        let outcome = sim.resource::<StepOutcome>().clone();
+        let outcome = sim.resource::<StepOutcome>();
         for (i, r) in outcome.rewards.iter().enumerate() {
             self.arrays.rewards[i] = *r;
             self.returns[i] += *r;
             self.arrays.collided[i] = outcome.reverted[i] as u8;
         }
-        let reached: Vec<u32> = {
-            let sim = self.sim();
-            let mut q = sim.world_mut().query::<(&AgentId, &EpisodeStats)>();
-            let mut v = vec![0; n];
-            for (id, stats) in q.iter(sim.world()) {
-                v[id.0 as usize] = stats.goals_reached;
-            }
-            v
-        };
+        let mut reached = vec![0u32; n];
+        let mut q = sim.world_mut().query::<(&AgentId, &EpisodeStats)>();
+        for (id, stats) in q.iter(sim.world()) {
+            reached[id.0 as usize] = stats.goals_reached;
+        }
         for ((out, now), before) in self
             .arrays
             .reached
@@ -341,7 +335,11 @@ fn pogema_observations(map: &GridMap, index: &AgentIndex, l: usize, out: &mut Ve
     let n = index.positions.len();
     let r = (l / 2) as i32;
     let plane = l * l;
-    let mut values = vec![0f32; n * 3 * plane];
+    // Written straight as little-endian f32 bytes: 0.0 is four zero bytes.
+    out.clear();
+    out.resize(n * 3 * plane * 4, 0);
+    let one = 1.0f32.to_le_bytes();
+    let mut set = |k: usize| out[k * 4..k * 4 + 4].copy_from_slice(&one);
     for (i, (p, g)) in index.positions.iter().zip(&index.goals).enumerate() {
         let base = i * 3 * plane;
         for dr in -r..=r {
@@ -349,19 +347,14 @@ fn pogema_observations(map: &GridMap, index: &AgentIndex, l: usize, out: &mut Ve
                 let c = Cell::new(p.row + dr, p.col + dc);
                 let k = ((dr + r) as usize) * l + (dc + r) as usize;
                 if !map.contains(c) || map.is_blocked(c) {
-                    values[base + k] = 1.0;
+                    set(base + k);
                 } else if index.cell_agent[map.index(c)] != AgentIndex::NONE {
-                    values[base + plane + k] = 1.0;
+                    set(base + plane + k);
                 }
             }
         }
         let dr = (g.row - p.row).clamp(-r, r);
         let dc = (g.col - p.col).clamp(-r, r);
-        values[base + 2 * plane + ((dr + r) as usize) * l + (dc + r) as usize] = 1.0;
-    }
-    out.clear();
-    out.reserve(values.len() * 4);
-    for v in values {
-        out.extend_from_slice(&v.to_le_bytes());
+        set(base + 2 * plane + ((dr + r) as usize) * l + (dc + r) as usize);
     }
 }

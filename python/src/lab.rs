@@ -8,17 +8,17 @@ use pyo3::types::PyBytes;
 
 use panofleet::prelude::*;
 use panofleet::reconstruction::{FuseOptions, MeshOptions, extract_mesh, fuse_sequence};
-use panofleet_lab::bench::{BenchConfig, Suite, run_bench, spec};
+use panofleet_lab::bench::{BenchConfig, Suite, SuiteChoice, run_bench, spec};
 
 use crate::value_error;
 use crate::world::mesh_tuple;
 
 /// Runs a benchmark sweep into `out` (resumable: a second call with the same settings runs
-/// only what is missing) and returns its report as JSON: planned, ran, skipped, records,
+/// only what is missing; an `out` that is one of the suite's inputs is refused) and returns its report as JSON: planned, ran, skipped, records,
 /// validation_failures, seconds, jobs, summary (one row per policy × FOV × map × agents).
 /// The episodes are the lines of `out/episodes.jsonl`.
 #[pyfunction]
-#[pyo3(signature = (out, suite="random", policies=vec!["Pibt()".to_string()], fovs=vec![9], agents=None, instances=None, sizes=None, density=0.3, data=None, sets=None, maps=vec![], scens=vec![], max_steps=None, physics=false, seed=0, jobs=1, plots=false))]
+#[pyo3(signature = (out, suite="random", policies=vec!["Pibt()".to_string()], fovs=vec![9], agents=None, instances=None, sizes=None, density=None, data=None, sets=None, maps=vec![], scens=vec![], max_steps=None, physics=false, seed=0, jobs=1, plots=false))]
 #[allow(clippy::too_many_arguments)]
 pub fn bench(
     py: Python<'_>,
@@ -28,46 +28,29 @@ pub fn bench(
     fovs: Vec<u32>,
     agents: Option<Vec<usize>>,
     instances: Option<Vec<u64>>,
-    sizes: Option<Vec<u32>>,
-    density: f64,
+    sizes: Option<Vec<u64>>,
+    density: Option<f64>,
     data: Option<PathBuf>,
     sets: Option<Vec<String>>,
-    maps: Vec<PathBuf>,
-    scens: Vec<PathBuf>,
+    maps: Vec<String>,
+    scens: Vec<String>,
     max_steps: Option<u32>,
     physics: bool,
     seed: u64,
     jobs: usize,
     plots: bool,
 ) -> PyResult<String> {
-    let data = data.unwrap_or_else(spec::default_data_dir);
-    let suite = match suite.to_ascii_lowercase().as_str() {
-        "random" => Suite::Random {
-            sizes: sizes.unwrap_or_else(|| vec![80]),
-            density,
-        },
-        "dcc-testset" | "dcc" => Suite::DccTestSet {
-            dir: data.join("dcc-testset"),
-            sizes: sizes.unwrap_or_else(|| vec![40, 80]),
-        },
-        "pogema" => Suite::Pogema {
-            dir: data.join("pogema"),
-            sets: sets.unwrap_or_else(|| vec!["random".into()]),
-        },
-        "movingai" => {
-            if maps.is_empty() {
-                return Err(value_error(
-                    "suite=\"movingai\" needs maps=[...] (.map files; scens=[...] optional)",
-                ));
-            }
-            Suite::MovingAi { maps, scens }
-        }
-        other => {
-            return Err(value_error(format!(
-                "suite {other:?}: use \"random\", \"dcc-testset\", \"pogema\" or \"movingai\""
-            )));
-        }
-    };
+    // The suite as `panofleet bench` chooses it: the same defaults and checks.
+    let suite = Suite::choose(&SuiteChoice {
+        name: Some(suite.to_string()),
+        data: data.unwrap_or_else(spec::default_data_dir),
+        sizes,
+        density,
+        sets,
+        maps,
+        scens,
+    })
+    .map_err(value_error)?;
     let mut config = BenchConfig::new(suite, out);
     config.policies = policies;
     config.fovs = fovs

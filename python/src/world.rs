@@ -217,6 +217,17 @@ impl PyWorld {
         agent_cells(py, &mut self.sim, |a| a.goal)
     }
 
+    /// (x, y metres, heading radians) of every agent's continuous pose, float32 bytes.
+    fn poses<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        let v: Vec<f32> = self
+            .sim
+            .agents()
+            .iter()
+            .flat_map(|a| [a.pose.position.x, a.pose.position.y, a.pose.heading])
+            .collect();
+        f32_bytes(py, &v)
+    }
+
     /// Sets agent `agent`'s goal (row, col) between ticks (lifelong goals from Python).
     fn set_goal(&mut self, agent: u32, row: i32, col: i32) -> PyResult<()> {
         let map = self.sim.resource::<OccupancyGrid>().map.clone();

@@ -22,6 +22,17 @@ def test_a_bench_sweep_writes_its_records_and_resumes(tmp_path):
         panofleet.bench(out, **{**kw, "density": 0.3})
     with pytest.raises(ValueError, match="suite"):
         panofleet.bench(tmp_path / "x", suite="nope")
+    with pytest.raises(ValueError, match="does not apply to the random suite"):
+        panofleet.bench(tmp_path / "y", suite="random", sets=["mazes"])
+
+
+def test_a_bench_output_that_is_an_input_is_refused_and_the_input_kept(root, tmp_path):
+    src = root / "tests/data/movingai/warehouse-10-20-10-2-1.map"
+    map_file = tmp_path / "warehouse-10-20-10-2-1.map"
+    map_file.write_bytes(src.read_bytes())
+    with pytest.raises(ValueError, match="map"):
+        panofleet.bench(map_file, suite="movingai", maps=[str(map_file)], agents=[2], instances=[0])
+    assert map_file.read_bytes() == src.read_bytes()
 
 
 def test_a_captured_folder_fuses_into_a_mesh(tmp_path, cli, room):

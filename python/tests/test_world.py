@@ -27,6 +27,7 @@ def test_a_scene_runs_to_the_same_trajectory_as_the_cli(root, tmp_path, cli):
     assert np.array_equal(t.rewards, np.array([s["rewards"] for s in steps], dtype=np.float32))
     summary = world.summary()
     assert summary["solved"] and summary["steps"] == len(steps)
+    assert np.array_equal(world.poses(), t.poses[-1])
 
 
 def test_the_environment_replays_a_policy_run_exactly(root):

@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use panofleet_engine::io::{Input, check_output_folder};
 use panofleet_engine::prelude::Fov;
 use records::{EpisodeKey, EpisodeRecord, GroupSummary, summarize_groups};
 
@@ -23,7 +24,7 @@ pub use crate::plot::bench_figures::write_plots;
 pub use merge::{MergeReport, merge};
 pub use report::{summary_csv, summary_markdown};
 pub use spec::Shard;
-pub use suite::Suite;
+pub use suite::{Suite, SuiteChoice};
 
 use runner::Episode;
 use store::{Manifest, SweepSettings};
@@ -57,6 +58,9 @@ pub enum BenchError {
     /// The output folder's manifest cannot be read or written, or is another run's.
     #[error(transparent)]
     Folder(#[from] panofleet_engine::io::RunFolderError),
+    /// The output folder is one of the suite's inputs, or inside one.
+    #[error(transparent)]
+    Output(#[from] panofleet_engine::io::OutputError),
     /// An episode's world could not be built (e.g. the policy refuses its settings).
     #[error("{episode}: {source}")]
     Episode {
@@ -269,6 +273,13 @@ pub(crate) fn rewrite_outputs(
 /// appends each finished episode to `episodes.jsonl`, then rewrites it in canonical order and
 /// regenerates the summaries and plots from every record in the folder.
 pub fn run_bench(config: &BenchConfig) -> Result<BenchReport, BenchError> {
+    let inputs: Vec<Input> = config
+        .suite
+        .inputs()
+        .into_iter()
+        .map(|(role, path)| Input::new(role, path))
+        .collect();
+    check_output_folder(&config.out, &inputs)?;
     if config.policies.is_empty() {
         return Err(BenchError::Argument {
             flag: "--policy".into(),

@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use panofleet_engine::limits;
 use panofleet_engine::map::{
     AgentPlacement, MapError, Origin, ScenEntry, TestSetInstance, generate_instance, read_map,
     read_scen, testset_paths,
@@ -186,6 +187,162 @@ fn folder_names(dir: &Path) -> Vec<String> {
         .unwrap_or_default();
     names.sort();
     names
+}
+
+/// How a sweep names its suite, as `panofleet bench` and the Python package's `bench` take it
+/// (`None` or empty: not given).
+#[derive(Clone, Debug, Default)]
+pub struct SuiteChoice {
+    /// `dcc-testset` (or `dcc`), `movingai`, `random` or `pogema`; `None`: movingai when maps
+    /// or scenarios are given, random with a density, else dcc-testset.
+    pub name: Option<String>,
+    /// The folder holding `dcc-testset/`, `movingai/` and `pogema/`.
+    pub data: PathBuf,
+    /// Map sides (dcc-testset: 40, 80; random: 80).
+    pub sizes: Option<Vec<u64>>,
+    /// Obstacle share of a random map (0.3).
+    pub density: Option<f64>,
+    /// POGEMA sets (`random`).
+    pub sets: Option<Vec<String>>,
+    /// MovingAI `.map` files or names.
+    pub maps: Vec<String>,
+    /// MovingAI `.scen` files or names.
+    pub scens: Vec<String>,
+}
+
+impl Suite {
+    /// The suite `choice` names, with the defaults above; a setting that belongs to another
+    /// suite, a missing data folder, a map side over the limit or an unknown name is an
+    /// error naming the flag.
+    pub fn choose(choice: &SuiteChoice) -> Result<Suite, BenchError> {
+        let c = choice;
+        let name = match c.name.as_deref() {
+            Some(s) => s.to_ascii_lowercase(),
+            None if !c.maps.is_empty() || !c.scens.is_empty() => "movingai".into(),
+            None if c.density.is_some() => "random".into(),
+            None => "dcc-testset".into(),
+        };
+        // MovingAI maps and scenarios given as files need no data folder.
+        let all_files = c
+            .maps
+            .iter()
+            .chain(&c.scens)
+            .all(|f| Path::new(f).is_file());
+        let needs_data = name == "dcc-testset"
+            || name == "dcc"
+            || name == "pogema"
+            || (name == "movingai" && (c.maps.is_empty() || !all_files));
+        if needs_data && !c.data.is_dir() {
+            return Err(argument(
+                &format!("--data {}", c.data.display()),
+                "the data folder does not exist",
+                "pass --data DIR (the folder holding dcc-testset/, movingai/ and pogema/) or set PANOFLEET_SHARED",
+            ));
+        }
+        let reject = |flag: &str, given: bool| -> Result<(), BenchError> {
+            if given {
+                Err(argument(
+                    flag,
+                    format!("does not apply to the {name} suite"),
+                    "drop it or choose the suite it belongs to",
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        let sizes = |default: &[u32]| -> Result<Vec<u32>, BenchError> {
+            match &c.sizes {
+                None => Ok(default.to_vec()),
+                Some(v) => v
+                    .iter()
+                    .map(|&s| {
+                        u32::try_from(s)
+                            .ok()
+                            .filter(|s| *s as u64 <= limits::BENCH_MAP_SIDE)
+                            .ok_or_else(|| {
+                                argument(
+                                    "--sizes",
+                                    format!(
+                                        "{s} is more than the limit of {} cells a side (a map of at most {} cells)",
+                                        limits::BENCH_MAP_SIDE,
+                                        limits::MAP_CELLS
+                                    ),
+                                    "use smaller maps",
+                                )
+                            })
+                    })
+                    .collect(),
+            }
+        };
+        if name != "pogema" {
+            reject("--sets", c.sets.is_some())?;
+        }
+        if name != "movingai" {
+            reject("--map", !c.maps.is_empty())?;
+            reject("--scen", !c.scens.is_empty())?;
+        }
+        if name != "random" {
+            reject("--density", c.density.is_some())?;
+        }
+        match name.as_str() {
+            "dcc-testset" | "dcc" => Ok(Suite::DccTestSet {
+                dir: c.data.join("dcc-testset"),
+                sizes: sizes(&[40, 80])?,
+            }),
+            "movingai" => {
+                reject("--sizes", c.sizes.is_some())?;
+                let maps = c
+                    .maps
+                    .iter()
+                    .map(|m| resolve_movingai_file(&c.data, m, "map"))
+                    .collect::<Result<Vec<_>, _>>()?;
+                let scens = c
+                    .scens
+                    .iter()
+                    .map(|s| resolve_movingai_file(&c.data, s, "scen"))
+                    .collect::<Result<Vec<_>, _>>()?;
+                Ok(Suite::MovingAi { maps, scens })
+            }
+            "pogema" => {
+                reject("--sizes", c.sizes.is_some())?;
+                Ok(Suite::Pogema {
+                    dir: c.data.join("pogema"),
+                    sets: c.sets.clone().unwrap_or_else(|| vec!["random".into()]),
+                })
+            }
+            "random" => Ok(Suite::Random {
+                sizes: sizes(&[80])?,
+                density: c.density.unwrap_or(0.3),
+            }),
+            other => Err(argument(
+                &format!("--suite {other}"),
+                "unknown suite",
+                "use dcc-testset, movingai, random or pogema",
+            )),
+        }
+    }
+
+    /// The files and folders the suite reads (what the sweep's output must not be).
+    pub fn inputs(&self) -> Vec<(&'static str, &Path)> {
+        match self {
+            Suite::DccTestSet { dir, .. } => vec![("test-set folder", dir.as_path())],
+            Suite::Pogema { dir, .. } => vec![("POGEMA folder", dir.as_path())],
+            Suite::MovingAi { maps, scens } => maps
+                .iter()
+                .map(|m| ("map", m.as_path()))
+                .chain(scens.iter().map(|s| ("scenario", s.as_path())))
+                .collect(),
+            Suite::Random { .. } => Vec::new(),
+        }
+    }
+}
+
+fn argument(flag: &str, message: impl Into<String>, fix: &str) -> BenchError {
+    BenchError::Argument {
+        flag: flag.into(),
+        message: message.into(),
+        fix: fix.into(),
+    }
 }
 
 /// A `--map` or `--scen` argument as a file: the path itself when it exists, else the same

@@ -121,6 +121,31 @@ fn an_output_that_is_an_input_is_refused_and_the_input_kept() {
         e.contains("also the command's bench folder to merge"),
         "{e}"
     );
+    // bench into the map file it reads (the check is the runner's, so the Python package's
+    // bench has it too).
+    let map = dir.join("room.map");
+    std::fs::write(
+        &map,
+        "type octile\nheight 4\nwidth 4\nmap\n....\n....\n....\n....\n",
+    )
+    .unwrap();
+    let e = cli(&[
+        "bench",
+        "--suite",
+        "movingai",
+        "--map",
+        &s(&map),
+        "--out",
+        &s(&map),
+        "--quiet",
+    ])
+    .unwrap_err();
+    assert!(e.contains("also the command's map"), "{e}");
+    assert!(
+        std::fs::read_to_string(&map)
+            .unwrap()
+            .starts_with("type octile")
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

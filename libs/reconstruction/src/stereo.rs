@@ -28,8 +28,9 @@
 //!    depth there, it must agree within `consistency_tolerance` (relative) in at least
 //!    `consistent_partners` of them, and is triangulated from a wide enough angle (the
 //!    parallax to some partner at least `min_parallax_deg`: near the direction of travel no
-//!    baseline tells depths apart). The confidence handed to fusion is the share of partners
-//!    that agree.
+//!    baseline tells depths apart). The confidence handed to fusion grows with how many
+//!    partners agree and how closely: each agreeing partner adds (1 − e/tolerance)², e its
+//!    relative difference, and the sum is divided by the number of partners.
 //!
 //! Only colour and poses are read: never the renderer's depth. [`StereoDepth`] is a
 //! [`DepthEstimator`] that keeps the last frames of each stream (grey levels, pose and the
@@ -65,7 +66,7 @@ pub struct StereoSettings {
     pub min_depth: f32,
     /// The farthest depth swept, metres.
     pub max_depth: f32,
-    /// Half side of the matching window, pixels of the swept image (2: 5 × 5).
+    /// Half side of the matching window, pixels of the swept image (3: 7 × 7).
     pub window: u32,
     /// Partner frames matched against each reference.
     pub neighbours: u32,
@@ -107,18 +108,18 @@ impl Default for StereoSettings {
             hypotheses: 64,
             min_depth: 0.4,
             max_depth: 12.0,
-            window: 2,
-            neighbours: 2,
+            window: 3,
+            neighbours: 4,
             baseline: 0.4,
             min_baseline: 0.08,
             max_baseline: 1.2,
             max_axis_angle_deg: 30.0,
-            smoothness_small: 0.05,
-            smoothness_large: 0.6,
+            smoothness_small: 0.1,
+            smoothness_large: 1.5,
             uniqueness: 0.05,
             min_texture: 0.004,
             consistent_partners: 2,
-            consistency_tolerance: 0.03,
+            consistency_tolerance: 0.05,
             min_parallax_deg: 1.0,
             downsample: 4,
             refine_hypotheses: 7,
@@ -333,16 +334,29 @@ impl SweptFrame {
         let (c0, r0) = (floor(col), floor(row));
         let (fc, fr) = (col - c0, row - r0);
         let (c0, r0) = (c0 as i64, r0 as i64);
-        let at = |c: i64, r: i64| {
-            let c = if self.wraps() {
-                c.rem_euclid(w)
-            } else {
-                c.clamp(0, w - 1)
+        // The two columns and rows of the taps, wrapped or clamped once (no division unless
+        // a column lies more than a turn away, which a projection never gives).
+        let (left, right) = if self.wraps() {
+            let wrap = |c: i64| {
+                if (0..w).contains(&c) {
+                    c
+                } else if (-w..0).contains(&c) {
+                    c + w
+                } else if (w..2 * w).contains(&c) {
+                    c - w
+                } else {
+                    c.rem_euclid(w)
+                }
             };
-            self.grey[(r.clamp(0, h - 1) * w + c) as usize]
+            (wrap(c0), wrap(c0 + 1))
+        } else {
+            (c0.clamp(0, w - 1), (c0 + 1).clamp(0, w - 1))
         };
-        let top = at(c0, r0) * (1.0 - fc) + at(c0 + 1, r0) * fc;
-        let bottom = at(c0, r0 + 1) * (1.0 - fc) + at(c0 + 1, r0 + 1) * fc;
+        let (top_row, bottom_row) = (r0.clamp(0, h - 1) * w, (r0 + 1).clamp(0, h - 1) * w);
+        let g = &self.grey;
+        let at = |r: i64, c: i64| g[(r + c) as usize];
+        let top = at(top_row, left) * (1.0 - fc) + at(top_row, right) * fc;
+        let bottom = at(bottom_row, left) * (1.0 - fc) + at(bottom_row, right) * fc;
         Some(top * (1.0 - fr) + bottom * fr)
     }
 
@@ -523,8 +537,9 @@ fn aggregate(
 /// largest parallax between the reference's and a partner's ray to it is at least
 /// `min_parallax_deg`: near the direction of travel no baseline tells depths apart) and at
 /// least `consistent_partners` partners, reprojected, agree with it within
-/// `consistency_tolerance` (relative); returns the share of partners that agree per pixel (0
-/// where the depth was dropped, 1 for every kept depth when no agreement is required).
+/// `consistency_tolerance` (relative); returns each pixel's confidence: the mean over the
+/// partners of (1 − e/tolerance)² for those that agree (e their relative difference), 0 where
+/// the depth was dropped, 1 for every kept depth when no agreement is required.
 /// Partners without a depth at the point neither agree nor disagree.
 fn consistency(
     reference: &SweptFrame,
@@ -546,7 +561,7 @@ fn consistency(
             let ray = to_world * reference.projection.ray((i % w) as f32, (i / w) as f32);
             let point = reference.centre + ray * *d;
             let from_reference = ray.normalize();
-            let mut agree = 0u32;
+            let (mut agree, mut closeness) = (0u32, 0.0f32);
             let mut wide = false;
             for p in partners {
                 let from_partner = (point - p.centre).normalize();
@@ -555,10 +570,12 @@ fn consistency(
                 else {
                     continue;
                 };
-                if let Some(seen) = p.depth_near(col, row)
-                    && (seen - expected).abs() <= tolerance * expected
-                {
-                    agree += 1;
+                if let Some(seen) = p.depth_near(col, row) {
+                    let off = (seen - expected).abs() / (tolerance * expected);
+                    if off <= 1.0 {
+                        agree += 1;
+                        closeness += (1.0 - off) * (1.0 - off);
+                    }
                 }
             }
             if !wide || agree < required {
@@ -567,7 +584,7 @@ fn consistency(
             } else if required == 0 {
                 1.0
             } else {
-                agree as f32 / partners.len() as f32
+                closeness / partners.len() as f32
             }
         })
         .collect()
@@ -679,25 +696,7 @@ impl<'a> Matcher<'a> {
                     let line = &grey[r * w..(r + 1) * w];
                     let (sum_j, rest) = sums.split_at_mut(w);
                     let (sum_jj, sum_ij) = rest.split_at_mut(w);
-                    for c in 0..w {
-                        let (mut j1, mut j2, mut ij) = (0.0f32, 0.0f32, 0.0f32);
-                        let mut add = |cc: usize| {
-                            let j = warped[cc];
-                            j1 += j;
-                            j2 += j * j;
-                            ij += line[cc] * j;
-                        };
-                        if wrap {
-                            for t in 0..=2 * half {
-                                add((c + w * (half + 1) + t - half) % w);
-                            }
-                        } else {
-                            for cc in c.saturating_sub(half)..=(c + half).min(w - 1) {
-                                add(cc);
-                            }
-                        }
-                        (sum_j[c], sum_jj[c], sum_ij[c]) = (j1, j2, ij);
-                    }
+                    window_sums_along_row(line, &warped, half, wrap, sum_j, sum_jj, sum_ij);
                 },
             );
             let (across, seen) = (&self.across, &self.seen);
@@ -706,6 +705,14 @@ impl<'a> Matcher<'a> {
                 let lo = r.saturating_sub(half);
                 let hi = (r + half).min(h - 1);
                 let rows = (hi - lo + 1) as f32;
+                // The window's rows added a whole row at a time (contiguous, so the compiler
+                // vectorises it), in the same order for every pixel.
+                let mut column = vec![0.0f32; 3 * w];
+                for rr in lo..=hi {
+                    for (t, v) in column.iter_mut().zip(&across[rr * 3 * w..(rr + 1) * 3 * w]) {
+                        *t += v;
+                    }
+                }
                 for c in 0..w {
                     let p = r * w + c;
                     if !seen[p] {
@@ -716,13 +723,7 @@ impl<'a> Matcher<'a> {
                     } else {
                         ((c + half).min(w - 1) - c.saturating_sub(half) + 1) as f32
                     };
-                    let (mut j1, mut j2, mut ij) = (0.0f32, 0.0f32, 0.0f32);
-                    for rr in lo..=hi {
-                        let base = rr * 3 * w + c;
-                        j1 += across[base];
-                        j2 += across[base + w];
-                        ij += across[base + 2 * w];
-                    }
+                    let (j1, j2, ij) = (column[c], column[c + w], column[c + 2 * w]);
                     let inv = 1.0 / (rows * cols);
                     let (j_mean, jj, ij) = (j1 * inv, j2 * inv, ij * inv);
                     let jv = (jj - j_mean * j_mean).max(0.0);
@@ -736,6 +737,47 @@ impl<'a> Matcher<'a> {
                 }
             });
         }
+    }
+}
+
+/// The sums of `warped`, of its square and of its product with `line` over each column's
+/// window of `2·half + 1` columns (ERP columns wrap round; a pinhole's outside adds nothing),
+/// by running sums in `f64` over a padded row: the cost per pixel does not grow with the
+/// window, and the rounding of a long run stays far below a window's variance.
+fn window_sums_along_row(
+    line: &[f32],
+    warped: &[f32],
+    half: usize,
+    wrap: bool,
+    sum_j: &mut [f32],
+    sum_jj: &mut [f32],
+    sum_ij: &mut [f32],
+) {
+    let w = line.len();
+    let n = w + 2 * half;
+    let mut padded = vec![(0.0f64, 0.0f64, 0.0f64); n];
+    for (p, slot) in padded.iter_mut().enumerate() {
+        let c = p as isize - half as isize;
+        let c = if wrap {
+            Some(c.rem_euclid(w as isize) as usize)
+        } else {
+            (0..w as isize).contains(&c).then_some(c as usize)
+        };
+        if let Some(c) = c {
+            let (i, j) = (line[c] as f64, warped[c] as f64);
+            *slot = (j, j * j, i * j);
+        }
+    }
+    let (mut a, mut b, mut e) = (0.0f64, 0.0f64, 0.0f64);
+    for v in &padded[..2 * half + 1] {
+        (a, b, e) = (a + v.0, b + v.1, e + v.2);
+    }
+    for c in 0..w {
+        if c > 0 {
+            let (add, sub) = (padded[c + 2 * half], padded[c - 1]);
+            (a, b, e) = (a + add.0 - sub.0, b + add.1 - sub.1, e + add.2 - sub.2);
+        }
+        (sum_j[c], sum_jj[c], sum_ij[c]) = (a as f32, b as f32, e as f32);
     }
 }
 
@@ -1247,7 +1289,7 @@ mod tests {
         let (depth, weight, truth) = sweep_last(erp(), settings, &PATH, 0.3, true, 1);
         let (share, abs_rel, within) = score(&depth, &truth);
         eprintln!("ERP: kept {share:.3}, AbsRel {abs_rel:.4}, δ<1.25 {within:.3}");
-        assert!(share > 0.6, "kept {share:.3} of the pixels");
+        assert!(share > 0.7, "kept {share:.3} of the pixels");
         assert!(abs_rel < 0.05, "AbsRel {abs_rel:.4}");
         assert!(within > 0.95, "δ<1.25 on {within:.3}");
         assert!(
@@ -1270,7 +1312,7 @@ mod tests {
         let (depth, _, truth) = sweep_last(pinhole(), settings, &path, 0.0, true, 1);
         let (share, abs_rel, within) = score(&depth, &truth);
         eprintln!("pinhole: kept {share:.3}, AbsRel {abs_rel:.4}, δ<1.25 {within:.3}");
-        assert!(share > 0.5, "kept {share:.3} of the pixels");
+        assert!(share > 0.6, "kept {share:.3} of the pixels");
         assert!(abs_rel < 0.05, "AbsRel {abs_rel:.4}");
         assert!(within > 0.95, "δ<1.25 on {within:.3}");
     }
@@ -1287,6 +1329,37 @@ mod tests {
                 same(&one.0, &many.0) && same(&one.1, &many.1),
                 "{threads} threads"
             );
+        }
+    }
+
+    #[test]
+    fn running_window_sums_equal_the_window_added_up() {
+        let w = 23;
+        let line: Vec<f32> = (0..w).map(|c| ((c * 7919) % 101) as f32 / 100.0).collect();
+        let warped: Vec<f32> = (0..w).map(|c| ((c * 104729) % 97) as f32 / 96.0).collect();
+        for (half, wrap) in [(1, false), (3, false), (3, true), (5, true)] {
+            let (mut a, mut b, mut e) = (vec![0.0; w], vec![0.0; w], vec![0.0; w]);
+            window_sums_along_row(&line, &warped, half, wrap, &mut a, &mut b, &mut e);
+            for c in 0..w {
+                let (mut ja, mut jb, mut je) = (0.0f64, 0.0f64, 0.0f64);
+                for t in c as isize - half as isize..=(c + half) as isize {
+                    let cc = if wrap {
+                        t.rem_euclid(w as isize) as usize
+                    } else if (0..w as isize).contains(&t) {
+                        t as usize
+                    } else {
+                        continue;
+                    };
+                    let j = warped[cc] as f64;
+                    (ja, jb, je) = (ja + j, jb + j * j, je + line[cc] as f64 * j);
+                }
+                for (got, want) in [(a[c], ja), (b[c], jb), (e[c], je)] {
+                    assert!(
+                        (got as f64 - want).abs() < 1e-5,
+                        "half {half}, wrap {wrap}, column {c}: {got} against {want}"
+                    );
+                }
+            }
         }
     }
 
@@ -1428,6 +1501,7 @@ mod tests {
         };
         assert!(StereoDepth::new(bad).unwrap_err().contains("hypotheses"));
         let bad = StereoSettings {
+            neighbours: 2,
             consistent_partners: 3,
             ..Default::default()
         };

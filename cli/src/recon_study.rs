@@ -8,7 +8,7 @@ use clap::Args;
 
 use super::CliError;
 use panofleet_engine::io::{Input, check_output_file, check_output_folder};
-use panofleet_lab::study::reconstruction::{StudyOptions, run_study};
+use panofleet_lab::study::reconstruction::{Depth, StudyOptions, run_study};
 use panofleet_reconstruction::TsdfConfig;
 
 /// Arguments of `panofleet recon-study`.
@@ -27,6 +27,10 @@ pub struct ReconStudyArgs {
     /// Random draws per subset size.
     #[arg(long, default_value_t = 3)]
     draws: usize,
+    /// Random draws per subset size of the stereo rows (default: `--draws`); stereo takes
+    /// about a second an ERP frame.
+    #[arg(long)]
+    stereo_draws: Option<usize>,
     /// Subset sizes of the 360° camera (raw frames; the whole loop is always added).
     #[arg(long, value_delimiter = ',', default_value = "2,5,10,20,50,100,200")]
     erp_frames: Vec<usize>,
@@ -40,6 +44,14 @@ pub struct ReconStudyArgs {
     /// Voxel side, metres.
     #[arg(long, default_value_t = 0.04)]
     voxel: f32,
+    /// The depth sources fused, each a set of rows: `ground-truth` (the renderer's),
+    /// `kinect-v1` (its noise), `stereo` (depth from colour alone; the slow one).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "ground-truth,kinect-v1,stereo"
+    )]
+    depths: Vec<String>,
     /// Threads (results do not depend on it).
     #[arg(long, default_value_t = 2)]
     threads: usize,
@@ -54,11 +66,11 @@ pub struct ReconStudyArgs {
 /// Runs `panofleet recon-study`.
 pub fn run(args: ReconStudyArgs, out: &mut dyn Write) -> Result<(), CliError> {
     panofleet_engine::limits::check_threads("--threads", args.threads).map_err(CliError::Usage)?;
-    if args.draws == 0 || args.draws > 100 {
-        return Err(CliError::Usage(format!(
-            "--draws {}: use 1 to 100",
-            args.draws
-        )));
+    let stereo_draws = args.stereo_draws.unwrap_or(args.draws);
+    for (flag, draws) in [("--draws", args.draws), ("--stereo-draws", stereo_draws)] {
+        if draws == 0 || draws > 100 {
+            return Err(CliError::Usage(format!("{flag} {draws}: use 1 to 100")));
+        }
     }
     TsdfConfig::with_voxel_size(args.voxel)
         .validate()
@@ -67,6 +79,17 @@ pub fn run(args: ReconStudyArgs, out: &mut dyn Write) -> Result<(), CliError> {
         return Err(CliError::Usage(
             "subset sizes must be at least 1 frame".into(),
         ));
+    }
+    let mut depths = Vec::new();
+    for name in &args.depths {
+        let depth = Depth::from_slug(name).ok_or_else(|| {
+            CliError::Usage(format!(
+                "--depths {name}: unknown depth source; use ground-truth, kinect-v1 or stereo"
+            ))
+        })?;
+        if !depths.contains(&depth) {
+            depths.push(depth);
+        }
     }
     let doc = args
         .doc
@@ -77,9 +100,11 @@ pub fn run(args: ReconStudyArgs, out: &mut dyn Write) -> Result<(), CliError> {
     check_output_file(&doc, &inputs, args.force)?;
     let mut options = StudyOptions::new(&args.scene, &args.out, &doc);
     options.draws = args.draws;
+    options.stereo_draws = stereo_draws;
     options.erp_frames = args.erp_frames;
     options.phone_frames = args.phone_frames;
     options.voxel = args.voxel;
+    options.depths = depths;
     options.threads = args.threads;
     let quiet = args.quiet;
     run_study(&options, &mut |line| {

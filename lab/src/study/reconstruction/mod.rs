@@ -3,7 +3,9 @@
 //! room carrying a 360° camera (and, in a second walk, is in its picture) and a 72° phone; the
 //! frames are captured once ([`run_capture`]), then random subsets of them are fused (TSDF)
 //! and scored (F-score at 5 cm against the ground truth culled to what the loop saw), for
-//! ground-truth depth and for Kinect v1 noise:
+//! ground-truth depth, for Kinect v1 noise and for depth from colour alone (multi-view stereo:
+//! the sphere sweep on the ERP, the plane sweep on the views, the faces and the phone — the
+//! thesis's condition):
 //!
 //! - 360° against perspective at equal numbers of raw frames (the ERP through its four views,
 //!   the ERP fused directly, the phone);
@@ -30,6 +32,7 @@ use panofleet_engine::rng::stream;
 use panofleet_mapping::ground_truth_mesh;
 use panofleet_reconstruction::capture::ReadOptions;
 use panofleet_reconstruction::capture::WriteOptions;
+use panofleet_reconstruction::stereo::StereoSettings;
 use panofleet_reconstruction::{
     ColouredMesh, DatasetError, DepthFrame, DepthModel, EvalOptions, Frame, FrameFusion, FrameKey,
     FusionSettings, IntegrationOptions, MeshOptions, PoseSource, PosedImage, SensorPreset,
@@ -56,6 +59,14 @@ pub mod thesis {
     /// The test room's floor area, m² (4.4 m × 6.8 m).
     pub const ROOM_AREA: f64 = 29.92;
 }
+
+/// Stereo's meshes keep only cubes whose eight corners gathered more than this weight per raw
+/// frame fused (weight: the sum of stereo's per-pixel confidences over the images that saw
+/// them): a surface that a share of the frames agree on, not a mismatch seen a few times. A
+/// threshold per frame, because a denser walk sees every surface proportionally more often
+/// (on the study loop's ERP frames the same share gives the same precision at 120 and 240
+/// frames). Ground-truth and sensor depth keep every observed cube.
+pub const STEREO_MIN_WEIGHT_PER_FRAME: f32 = 0.08;
 
 /// Why the study could not run.
 #[derive(Debug, thiserror::Error)]
@@ -113,8 +124,12 @@ pub struct StudyOptions {
     pub phone_frames: Vec<usize>,
     /// Random draws per subset size.
     pub draws: usize,
+    /// Random draws per subset size of the stereo rows (a hundred times slower to fuse).
+    pub stereo_draws: usize,
     /// Voxel side, metres.
     pub voxel: f32,
+    /// The depth sources fused (each a set of rows).
+    pub depths: Vec<Depth>,
     /// Threads (results do not depend on it).
     pub threads: usize,
 }
@@ -136,7 +151,9 @@ impl StudyOptions {
             erp_frames: vec![2, 5, 10, 20, 50, 100, 200],
             phone_frames: vec![2, 5, 10, 20, 50, 100, 200, 400],
             draws: 3,
+            stereo_draws: 3,
             voxel: 0.04,
+            depths: Depth::ALL.to_vec(),
             threads: 2,
         }
     }
@@ -187,13 +204,42 @@ pub enum Depth {
     GroundTruth,
     /// Kinect v1 noise.
     KinectV1,
+    /// Depth from colour alone: multi-view stereo with its default settings (the sphere
+    /// sweep on ERP frames, the plane sweep on pinhole images), never the renderer's depth.
+    Stereo,
 }
 
 impl Depth {
+    /// Every depth source, in the page's order.
+    pub const ALL: [Depth; 3] = [Depth::GroundTruth, Depth::KinectV1, Depth::Stereo];
+
     fn label(self) -> &'static str {
         match self {
             Depth::GroundTruth => "ground-truth depth",
             Depth::KinectV1 => "Kinect v1 depth noise",
+            Depth::Stereo => "depth from colour (stereo)",
+        }
+    }
+
+    /// The name on the command line and in plot file names.
+    pub fn slug(self) -> &'static str {
+        match self {
+            Depth::GroundTruth => "ground-truth",
+            Depth::KinectV1 => "kinect-v1",
+            Depth::Stereo => "stereo",
+        }
+    }
+
+    /// The source named `name` (a [`Depth::slug`]).
+    pub fn from_slug(name: &str) -> Option<Depth> {
+        Depth::ALL.into_iter().find(|d| d.slug() == name)
+    }
+
+    fn model(self) -> DepthModel {
+        match self {
+            Depth::GroundTruth => DepthModel::GroundTruth,
+            Depth::KinectV1 => DepthModel::Sensor(SensorPreset::KinectV1),
+            Depth::Stereo => DepthModel::Stereo(StereoSettings::default()),
         }
     }
 }
@@ -223,6 +269,10 @@ pub struct Fusion {
     pub completeness: f64,
     /// Wall time integrating, seconds (not deterministic).
     pub integrate_seconds: f64,
+    /// Wall time in the depth source (stereo's matching; the noise model's), seconds (not
+    /// deterministic; 0 in rows written before it was kept).
+    #[serde(default)]
+    pub depth_seconds: f64,
     /// Memory of the map, MB.
     pub megabytes: f64,
 }
@@ -405,16 +455,13 @@ fn fuse(
     }
     let mut fusion = FrameFusion::new(FusionSettings {
         integration: IntegrationOptions::default(),
-        depth: match depth {
-            Depth::GroundTruth => DepthModel::GroundTruth,
-            Depth::KinectV1 => DepthModel::Sensor(SensorPreset::KinectV1),
-        },
+        depth: depth.model(),
         poses: PoseSource::GroundTruth,
         seed,
         ignore_labels: ignore,
     })
     .map_err(|e| StudyError::Eval(e.to_string()))?;
-    let (mut fused, mut seconds) = (0usize, 0.0f64);
+    let (mut fused, mut seconds, mut depth_seconds) = (0usize, 0.0f64, 0.0f64);
     for &i in frames {
         for (stream, seq, k) in images_of(c, images, i) {
             let frame: Frame = seq.read_frame(k)?;
@@ -428,10 +475,17 @@ fn fuse(
                     StudyError::Eval(format!("{}: {e}", seq.frames[k].main_file().display()))
                 })?;
             seconds += done.integrate_seconds;
+            depth_seconds += done.source_seconds;
             fused += 1;
         }
     }
-    let mesh = extract_mesh(&map, &MeshOptions::default(), parallelism);
+    let mesh_options = MeshOptions {
+        min_weight: match depth {
+            Depth::Stereo => STEREO_MIN_WEIGHT_PER_FRAME * frames.len() as f32,
+            Depth::GroundTruth | Depth::KinectV1 => 0.0,
+        },
+    };
+    let mesh = extract_mesh(&map, &mesh_options, parallelism);
     let eval = evaluate_meshes(
         &mesh,
         ground_truth,
@@ -453,6 +507,7 @@ fn fuse(
             accuracy: eval.accuracy,
             completeness: eval.completeness,
             integrate_seconds: seconds,
+            depth_seconds,
             megabytes: map.memory().megabytes(),
         },
         fused,
@@ -518,15 +573,15 @@ pub fn run_study(options: &StudyOptions, progress: &mut dyn FnMut(&str)) -> Resu
     let done: BTreeSet<Key> = results.iter().map(Fusion::key).collect();
     let mut jobs: Vec<(Images, Depth, usize, usize)> = Vec::new();
     let (erp_total, phone_total) = (captured.erp.len(), captured.phone.len());
-    for depth in [Depth::GroundTruth, Depth::KinectV1] {
+    for &depth in &options.depths {
         for images in [
-            Images::FourViews,
             Images::ErpDirect,
-            Images::SixFaces,
+            Images::FourViews,
             Images::Phone,
             Images::OperatorUnfiltered,
             Images::OperatorFaceDropped,
             Images::OperatorMasked,
+            Images::SixFaces,
         ] {
             let (sizes, total) = if images.is_phone() {
                 (&options.phone_frames, phone_total)
@@ -536,7 +591,11 @@ pub fn run_study(options: &StudyOptions, progress: &mut dyn FnMut(&str)) -> Resu
             let mut sizes: Vec<usize> = sizes.iter().copied().filter(|&n| n < total).collect();
             sizes.push(total);
             for n in sizes {
-                let draws = if n == total { 1 } else { options.draws.max(1) };
+                let draws = match (n == total, depth) {
+                    (true, _) => 1,
+                    (false, Depth::Stereo) => options.stereo_draws.max(1),
+                    (false, _) => options.draws.max(1),
+                };
                 for draw in 0..draws {
                     if !done.contains(&(images, depth, n, draw)) {
                         jobs.push((images, depth, n, draw));
@@ -609,9 +668,11 @@ mod tests {
             doc: dir.join("doc.md"),
             plots: dir.join("doc"),
             draws: 2,
+            stereo_draws: 1,
             erp_frames: vec![5, 20],
             phone_frames: vec![20],
             voxel: 0.04,
+            depths: Depth::ALL.to_vec(),
             threads: 1,
         };
         let mut results = Vec::new();
@@ -624,13 +685,16 @@ mod tests {
             Images::OperatorFaceDropped,
             Images::OperatorMasked,
         ] {
-            for depth in [Depth::GroundTruth, Depth::KinectV1] {
+            for depth in Depth::ALL {
                 for (k, frames) in [5usize, 20, 480].into_iter().enumerate() {
                     for draw in 0..2 {
                         let mut r = fusion(frames, draw, 0.5 + 0.1 * k as f64 + 0.01 * draw as f64);
                         r.images = images;
                         r.depth = depth;
                         r.integrate_seconds = 0.01 * frames as f64;
+                        if depth == Depth::Stereo {
+                            r.depth_seconds = 2.0 * frames as f64;
+                        }
                         results.push(r);
                     }
                 }
@@ -651,12 +715,17 @@ mod tests {
             "here the `back` view",
             "| 20 | 0.605 (0.600–0.610) | 0.605 (0.600–0.610) | 0.605 (0.600–0.610) |",
             "| 20 | 0.605 | 0.605 | 0.605 |",
-            "| 360°: ERP fused directly | Kinect v1 depth noise | 0.710 | 0.605 | 1.000 | 0.710 | 10.0 ms | 1.0 MB |",
+            "| 360°: ERP fused directly | Kinect v1 depth noise | 0.710 | 0.605 | 1.000 | 0.710 | 0.0 ms | 10.0 ms | 1.0 MB |",
+            "| 360°: ERP fused directly | depth from colour (stereo) | 0.710 | 0.605 | 1.000 | 0.710 | 2000.0 ms | 10.0 ms | 1.0 MB |",
         ] {
             assert!(page.contains(part), "{part:?} is missing from:\n{page}");
         }
         assert!(!page.contains("{{"), "an unfilled placeholder");
-        for plot in ["fscore-vs-frames-ground-truth", "operator-kinect-v1"] {
+        for plot in [
+            "fscore-vs-frames-ground-truth",
+            "operator-kinect-v1",
+            "fscore-vs-frames-stereo",
+        ] {
             assert!(options.plots.join(plot).with_extension("png").exists());
             assert!(page.contains(&format!("(doc/{plot}.png)")));
         }
@@ -676,6 +745,7 @@ mod tests {
             accuracy: 0.01,
             completeness: 0.02,
             integrate_seconds: 0.1,
+            depth_seconds: 0.0,
             megabytes: 1.0,
         }
     }

@@ -128,21 +128,21 @@ pub(super) fn report(
         p.strip_prefix(base).unwrap_or(p).display().to_string()
     };
     let f = |r: &Fusion| r.fscore;
-    let depths = [Depth::GroundTruth, Depth::KinectV1];
+    // The sources with rows, in the page's order.
+    let depths: Vec<Depth> = Depth::ALL
+        .into_iter()
+        .filter(|d| results.iter().any(|r| r.depth == *d))
+        .collect();
     let cameras = [Images::FourViews, Images::ErpDirect, Images::Phone];
     let operator = [
         Images::OperatorUnfiltered,
         Images::OperatorFaceDropped,
         Images::OperatorMasked,
     ];
-    let slug = |depth: Depth| match depth {
-        Depth::GroundTruth => "ground-truth",
-        Depth::KinectV1 => "kinect-v1",
-    };
     // 360° against perspective.
     let mut figure = String::new();
-    for depth in depths {
-        let stem = plots.join(format!("fscore-vs-frames-{}", slug(depth)));
+    for &depth in &depths {
+        let stem = plots.join(format!("fscore-vs-frames-{}", depth.slug()));
         let chart = LineChart {
             title: format!("F-score at 5 cm against raw frames ({})", depth.label()),
             x_axis: "raw frames (ERP captures or phone frames)".into(),
@@ -175,7 +175,7 @@ pub(super) fn report(
     }
     // Data needed.
     let mut needed = String::new();
-    for depth in depths {
+    for &depth in &depths {
         for i in cameras.iter().chain([Images::SixFaces].iter()) {
             if let Some((n, best)) = frames_needed(&curve(results, *i, depth, f)) {
                 let _ = writeln!(
@@ -190,8 +190,8 @@ pub(super) fn report(
     }
     // Operator.
     let mut removal = String::new();
-    for depth in depths {
-        let stem = plots.join(format!("operator-{}", slug(depth)));
+    for &depth in &depths {
+        let stem = plots.join(format!("operator-{}", depth.slug()));
         let chart = LineChart {
             title: format!("Camera-operator removal ({})", depth.label()),
             x_axis: "raw ERP frames".into(),
@@ -222,7 +222,7 @@ pub(super) fn report(
     }
     // ERP vs views vs faces.
     let mut kinds = String::new();
-    for depth in depths {
+    for &depth in &depths {
         for i in [Images::ErpDirect, Images::FourViews, Images::SixFaces] {
             let all: Vec<&Fusion> = results
                 .iter()
@@ -235,12 +235,16 @@ pub(super) fn report(
                 .iter()
                 .find(|p| p.0 as usize == 20)
                 .map_or("–".into(), |p| format!("{:.3}", p.1));
-            let ms: f64 = all.iter().map(|r| r.integrate_seconds).sum::<f64>()
-                / all.iter().map(|r| r.frames).sum::<usize>().max(1) as f64
-                * 1e3;
+            let per_frame = |seconds: fn(&Fusion) -> f64| {
+                all.iter().map(|r| seconds(r)).sum::<f64>()
+                    / all.iter().map(|r| r.frames).sum::<usize>().max(1) as f64
+                    * 1e3
+            };
+            let ms = per_frame(|r| r.integrate_seconds);
+            let depth_ms = per_frame(|r| r.depth_seconds);
             let _ = writeln!(
                 kinds,
-                "| {} | {} | {:.3} | {twenty} | {:.3} | {:.3} | {ms:.1} ms | {:.1} MB |",
+                "| {} | {} | {:.3} | {twenty} | {:.3} | {:.3} | {depth_ms:.1} ms | {ms:.1} ms | {:.1} MB |",
                 i.label(),
                 depth.label(),
                 full.fscore,
@@ -255,10 +259,15 @@ pub(super) fn report(
         &[
             ("scene", options.scene.display().to_string()),
             ("draws", options.draws.to_string()),
+            ("stereo_draws", options.stereo_draws.to_string()),
             ("erp_frames", list(&options.erp_frames)),
             ("phone_frames", list(&options.phone_frames)),
             ("voxel", options.voxel.to_string()),
             ("voxel_cm", format!("{:.0}", options.voxel * 100.0)),
+            (
+                "stereo_min_weight",
+                super::STEREO_MIN_WEIGHT_PER_FRAME.to_string(),
+            ),
             ("out", options.out.display().to_string()),
             ("doc", options.doc.display().to_string()),
             ("room_area", format!("{:.2}", thesis::ROOM_AREA)),

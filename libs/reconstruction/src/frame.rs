@@ -56,6 +56,21 @@ pub enum Projection {
 }
 
 impl Projection {
+    /// The share of the whole sphere of directions the image sees: 1 for an ERP, Ω / 4π for
+    /// a pinhole, Ω = 4·asin(tx·ty / √((1 + tx²)(1 + ty²))) the solid angle of its pyramid
+    /// (tx, ty the half-width and half-height over the focal lengths).
+    pub fn sphere_share(&self) -> f64 {
+        match self {
+            Projection::Equirectangular { .. } => 1.0,
+            Projection::Pinhole(k) => {
+                let tx = 0.5 * k.width as f64 / k.fx;
+                let ty = 0.5 * k.height as f64 / k.fy;
+                let omega = 4.0 * (tx * ty / ((1.0 + tx * tx) * (1.0 + ty * ty)).sqrt()).asin();
+                omega / (4.0 * std::f64::consts::PI)
+            }
+        }
+    }
+
     /// Width, pixels.
     pub fn width(&self) -> u32 {
         match self {
@@ -466,6 +481,30 @@ mod tests {
         assert!(p.project(Vec3::new(0.0, 0.0, -1.0)).is_none());
         assert_eq!(p.nearest_pixel(-0.4, 29.4), Some((0, 29)));
         assert_eq!(p.nearest_pixel(39.5, 0.0), None);
+    }
+
+    #[test]
+    fn six_cube_faces_see_one_sphere_as_an_erp_does() {
+        let erp = Projection::Equirectangular {
+            width: 64,
+            height: 32,
+        };
+        assert_eq!(erp.sphere_share(), 1.0);
+        let face = Projection::Pinhole(PinholeIntrinsics::from_fov(
+            512,
+            512,
+            90f64.to_radians(),
+            90f64.to_radians(),
+        ));
+        let six = 6.0 * face.sphere_share();
+        assert!((six - 1.0).abs() < 0.01, "six faces: {six}");
+        let narrow = Projection::Pinhole(PinholeIntrinsics::from_fov(
+            640,
+            480,
+            72f64.to_radians(),
+            56f64.to_radians(),
+        ));
+        assert!((0.08..0.1).contains(&narrow.sphere_share()));
     }
 
     #[test]

@@ -1006,6 +1006,31 @@ fn every_size_count_and_rate_has_a_limit() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+#[test]
+fn the_studys_depth_sources_and_draws_are_checked_before_anything_runs() {
+    let study = s(&repo_root().join("scenes/recon-study-room.ron"));
+    let dir = out_dir("study-args");
+    let out = s(&dir.join("study"));
+    for (extra, expected) in [
+        (
+            vec!["--depths", "ground-truth,lidar"],
+            "--depths lidar: unknown depth source; use ground-truth, kinect-v1 or stereo",
+        ),
+        (
+            vec!["--stereo-draws", "0"],
+            "--stereo-draws 0: use 1 to 100",
+        ),
+        (vec!["--draws", "101"], "--draws 101: use 1 to 100"),
+    ] {
+        let mut args = vec!["panofleet", "recon-study", &study, "--out", &out];
+        args.extend(extra);
+        let e = run_with_args(args).unwrap_err().to_string();
+        assert!(e.contains(expected), "{expected}: {e}");
+    }
+    assert!(!dir.join("study").exists(), "nothing was written");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 // A killed run's temporary files are removed by the next run of the folder (also
 //     engine/src/io.rs `taking_the_lock_removes_a_killed_runs_temporary_files`).
 

@@ -60,13 +60,15 @@ pub mod thesis {
     pub const ROOM_AREA: f64 = 29.92;
 }
 
-/// Stereo's meshes keep only cubes whose eight corners gathered more than this weight per raw
-/// frame fused (weight: the sum of stereo's per-pixel confidences over the images that saw
-/// them): a surface that a share of the frames agree on, not a mismatch seen a few times. A
-/// threshold per frame, because a denser walk sees every surface proportionally more often
-/// (on the study loop's ERP frames the same share gives the same precision at 120 and 240
-/// frames). Ground-truth and sensor depth keep every observed cube.
-pub const STEREO_MIN_WEIGHT_PER_FRAME: f32 = 0.08;
+/// Stereo's meshes keep only cubes whose eight corners gathered more than this weight per
+/// whole sphere of images fused (weight: the sum of stereo's per-pixel confidences over the
+/// images that saw them; an ERP frame is one sphere, a 90° view a sixth, the phone's 72° frame
+/// 0.09): a surface that a share of the images looking its way agree on, not a mismatch seen a
+/// few times. The threshold grows with the images' total solid angle because that is how
+/// often a walk sees each surface (on the study loop's ERP frames the same share gives the
+/// same precision at 120 and 240 frames). Ground-truth and sensor depth keep every observed
+/// cube.
+pub const STEREO_MIN_WEIGHT_PER_SPHERE: f64 = 0.08;
 
 /// Why the study could not run.
 #[derive(Debug, thiserror::Error)]
@@ -462,9 +464,11 @@ fn fuse(
     })
     .map_err(|e| StudyError::Eval(e.to_string()))?;
     let (mut fused, mut seconds, mut depth_seconds) = (0usize, 0.0f64, 0.0f64);
+    let mut spheres = 0.0f64;
     for &i in frames {
         for (stream, seq, k) in images_of(c, images, i) {
             let frame: Frame = seq.read_frame(k)?;
+            spheres += frame.projection.sphere_share();
             let key = FrameKey {
                 stream,
                 image: k as u64,
@@ -481,7 +485,7 @@ fn fuse(
     }
     let mesh_options = MeshOptions {
         min_weight: match depth {
-            Depth::Stereo => STEREO_MIN_WEIGHT_PER_FRAME * frames.len() as f32,
+            Depth::Stereo => (STEREO_MIN_WEIGHT_PER_SPHERE * spheres) as f32,
             Depth::GroundTruth | Depth::KinectV1 => 0.0,
         },
     };

@@ -266,7 +266,7 @@ pub(super) fn report(
             ("voxel_cm", format!("{:.0}", options.voxel * 100.0)),
             (
                 "stereo_min_weight",
-                super::STEREO_MIN_WEIGHT_PER_FRAME.to_string(),
+                super::STEREO_MIN_WEIGHT_PER_SPHERE.to_string(),
             ),
             ("out", options.out.display().to_string()),
             ("doc", options.doc.display().to_string()),

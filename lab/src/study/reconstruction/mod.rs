@@ -265,9 +265,11 @@ pub struct Fusion {
     pub precision: f64,
     /// Recall at 5 cm.
     pub recall: f64,
-    /// Accuracy, metres.
+    /// Accuracy, metres (∞ for an empty mesh; written as null, read back as ∞).
+    #[serde(deserialize_with = "null_is_infinite")]
     pub accuracy: f64,
-    /// Completeness, metres.
+    /// Completeness, metres (∞ for an empty mesh; written as null, read back as ∞).
+    #[serde(deserialize_with = "null_is_infinite")]
     pub completeness: f64,
     /// Wall time integrating, seconds (not deterministic).
     pub integrate_seconds: f64,
@@ -277,6 +279,11 @@ pub struct Fusion {
     pub depth_seconds: f64,
     /// Memory of the map, MB.
     pub megabytes: f64,
+}
+
+/// JSON has no ∞: serde_json writes it as null, which reads back as ∞ here.
+fn null_is_infinite<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
 }
 
 type Key = (Images, Depth, usize, usize);
@@ -752,6 +759,16 @@ mod tests {
             depth_seconds: 0.0,
             megabytes: 1.0,
         }
+    }
+
+    #[test]
+    fn a_row_with_an_empty_mesh_reads_back() {
+        let mut r = fusion(5, 0, 0.0);
+        (r.accuracy, r.completeness) = (f64::INFINITY, f64::INFINITY);
+        let line = serde_json::to_string(&r).unwrap();
+        assert!(line.contains("\"accuracy\":null"), "{line}");
+        let back: Fusion = serde_json::from_str(&line).unwrap();
+        assert_eq!(back, r);
     }
 
     #[test]

@@ -50,10 +50,19 @@ use crate::depth::{DepthError, DepthEstimator, EstimatedDepth};
 use crate::frame::{FrameKey, PosedImage, Projection, WorldToCamera};
 use crate::integrate::fast_atan2;
 
-/// How many earlier frames of a stream are kept as candidate partners (a frame is kept only
-/// when it lies at least half the shortest baseline from the last one kept, or looks another
-/// way).
+/// How many earlier frames of a stream are kept as candidate partners: for an ERP, the last
+/// 32 kept (a frame is kept only when it lies at least half the shortest baseline from the last
+/// one kept, or looks another way); for a pinhole, the last 32 looking about its way (within
+/// 25°), each kept only when it lies half the shortest baseline from the last one kept that
+/// looks that way — so the four views of a 360° camera in one stream, or a phone sweeping to
+/// and fro, keep partners spread over a metre and more for every direction they look.
 const HISTORY: usize = 32;
+
+/// At most this many frames of a pinhole stream are kept in all (the oldest go first).
+const PINHOLE_HISTORY: usize = 4 * HISTORY;
+
+/// Frames whose optical axes' cosine is at least this look about the same way (25°).
+const SAME_WAY: f32 = 0.9;
 
 /// Settings of the stereo depth source. Written in a scene's `mapping` entry as
 /// `depth: Stereo()` (the defaults) or `depth: Stereo(downsample: 4, hypotheses: 96)`.
@@ -781,6 +790,39 @@ fn window_sums_along_row(
     }
 }
 
+/// Adds `frame` to its stream's `history` of candidate partners, if it adds something (see
+/// [`HISTORY`]).
+fn remember(history: &mut VecDeque<SweptFrame>, frame: SweptFrame, min_baseline: f32) {
+    let apart = |last: &SweptFrame| (last.centre - frame.centre).length() >= 0.5 * min_baseline;
+    if frame.wraps() {
+        let spaced = history
+            .back()
+            .is_none_or(|last| apart(last) || last.axis.dot(frame.axis) < SAME_WAY);
+        if spaced {
+            history.push_back(frame);
+            if history.len() > HISTORY {
+                history.pop_front();
+            }
+        }
+    } else {
+        // A pinhole's partners must look its way, so spacing and capacity are counted among
+        // the frames that do.
+        let same_way = |h: &SweptFrame| h.axis.dot(frame.axis) >= SAME_WAY;
+        let spaced = history.iter().rev().find(|h| same_way(h)).is_none_or(apart);
+        if spaced {
+            if history.iter().filter(|h| same_way(h)).count() >= HISTORY
+                && let Some(oldest) = history.iter().position(same_way)
+            {
+                history.remove(oldest);
+            }
+            if history.len() >= PINHOLE_HISTORY {
+                history.pop_front();
+            }
+            history.push_back(frame);
+        }
+    }
+}
+
 /// Multi-view stereo as a depth source of the fusion front door (see the module
 /// documentation): the sphere sweep on ERP frames, the plane sweep on pinhole frames.
 #[derive(Clone, Debug, Default)]
@@ -1095,16 +1137,7 @@ impl DepthEstimator for StereoDepth {
         // Frames closer than half the shortest baseline to the last one kept add nothing a
         // partner needs; skipping them stretches the history over a longer path.
         let history = self.history.entry(key.stream).or_default();
-        let spaced = history.back().is_none_or(|last| {
-            (last.centre - frame.centre).length() >= 0.5 * self.settings.min_baseline
-                || last.axis.dot(frame.axis) < 0.9
-        });
-        if spaced {
-            history.push_back(frame);
-            if history.len() > HISTORY {
-                history.pop_front();
-            }
-        }
+        remember(history, frame, self.settings.min_baseline);
         Ok(Some(EstimatedDepth {
             depth,
             weight: Some(weight),
@@ -1361,6 +1394,56 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn four_views_in_one_stream_keep_partners_a_metre_back_in_every_direction() {
+        // A 360° camera's four views walking 2 cm a frame, all in one stream: each direction
+        // keeps its own spaced frames, so the views reach back as far as an ERP would.
+        let mut history = VecDeque::new();
+        let blank = vec![128u8; 16 * 12 * 3];
+        let k = PinholeIntrinsics::from_fov(16, 12, 1.5, 1.2);
+        for step in 0..400 {
+            for view in 0..4 {
+                let yaw = view as f64 * std::f64::consts::FRAC_PI_2;
+                let image = PosedImage {
+                    projection: Projection::Pinhole(k),
+                    pose: pose(0.02 * step as f64, 0.0, yaw),
+                    depth: &[],
+                    colour: Some(&blank),
+                    labels: None,
+                };
+                remember(&mut history, SweptFrame::of(&image, &blank, 1), 0.08);
+            }
+        }
+        assert!(history.len() <= PINHOLE_HISTORY);
+        let newest: Vec<&SweptFrame> = history.iter().rev().take(4).collect();
+        for view in newest {
+            let reach = history
+                .iter()
+                .filter(|h| h.axis.dot(view.axis) >= SAME_WAY)
+                .map(|h| (h.centre - view.centre).length())
+                .fold(0.0f32, f32::max);
+            assert!(reach >= 1.0, "a direction reaches back only {reach} m");
+        }
+        // An ERP stream keeps its last 32 spaced frames, as before.
+        let mut erp_history = VecDeque::new();
+        let erp_colour = vec![128u8; 256 * 128 * 3];
+        for step in 0..100 {
+            let image = PosedImage {
+                projection: erp(),
+                pose: pose(0.02 * step as f64, 0.0, 0.0),
+                depth: &[],
+                colour: Some(&erp_colour),
+                labels: None,
+            };
+            remember(
+                &mut erp_history,
+                SweptFrame::of(&image, &erp_colour, 1),
+                0.08,
+            );
+        }
+        assert_eq!(erp_history.len(), HISTORY);
     }
 
     #[test]

@@ -8,7 +8,7 @@ use clap::Args;
 
 use super::CliError;
 use panofleet_engine::io::{Input, check_output_file, check_output_folder};
-use panofleet_lab::study::reconstruction::{Depth, StudyOptions, run_study};
+use panofleet_lab::study::reconstruction::{Depth, Images, StudyOptions, run_study};
 use panofleet_reconstruction::TsdfConfig;
 
 /// Arguments of `panofleet recon-study`.
@@ -52,6 +52,15 @@ pub struct ReconStudyArgs {
         default_value = "ground-truth,kinect-v1,stereo"
     )]
     depths: Vec<String>,
+    /// The ways of fusing the loop that are run: `erp`, `four-views`, `phone`, `operator`
+    /// (its three ways), `six-faces`; rows of the others already in the study folder are
+    /// still reported.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "erp,four-views,phone,operator,six-faces"
+    )]
+    images: Vec<String>,
     /// Threads (results do not depend on it).
     #[arg(long, default_value_t = 2)]
     threads: usize,
@@ -91,6 +100,23 @@ pub fn run(args: ReconStudyArgs, out: &mut dyn Write) -> Result<(), CliError> {
             depths.push(depth);
         }
     }
+    let mut images = Vec::new();
+    for name in &args.images {
+        let group: Vec<Images> = Images::ALL
+            .into_iter()
+            .filter(|i| i.group() == name)
+            .collect();
+        if group.is_empty() {
+            return Err(CliError::Usage(format!(
+                "--images {name}: unknown way of fusing; use erp, four-views, phone, operator or six-faces"
+            )));
+        }
+        for i in group {
+            if !images.contains(&i) {
+                images.push(i);
+            }
+        }
+    }
     let doc = args
         .doc
         .clone()
@@ -105,6 +131,7 @@ pub fn run(args: ReconStudyArgs, out: &mut dyn Write) -> Result<(), CliError> {
     options.phone_frames = args.phone_frames;
     options.voxel = args.voxel;
     options.depths = depths;
+    options.images = images;
     options.threads = args.threads;
     let quiet = args.quiet;
     run_study(&options, &mut |line| {

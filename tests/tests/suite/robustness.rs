@@ -1020,6 +1020,10 @@ fn the_studys_depth_sources_and_draws_are_checked_before_anything_runs() {
             vec!["--stereo-draws", "0"],
             "--stereo-draws 0: use 1 to 100",
         ),
+        (
+            vec!["--images", "erp,fisheye"],
+            "--images fisheye: unknown way of fusing; use erp, four-views, phone, operator or six-faces",
+        ),
         (vec!["--draws", "101"], "--draws 101: use 1 to 100"),
     ] {
         let mut args = vec!["panofleet", "recon-study", &study, "--out", &out];

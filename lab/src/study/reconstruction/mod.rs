@@ -132,6 +132,9 @@ pub struct StudyOptions {
     pub voxel: f32,
     /// The depth sources fused (each a set of rows).
     pub depths: Vec<Depth>,
+    /// The ways of fusing the loop that are run (rows of the others already in the study
+    /// folder are still reported).
+    pub images: Vec<Images>,
     /// Threads (results do not depend on it).
     pub threads: usize,
 }
@@ -156,6 +159,7 @@ impl StudyOptions {
             stereo_draws: 3,
             voxel: 0.04,
             depths: Depth::ALL.to_vec(),
+            images: Images::ALL.to_vec(),
             threads: 2,
         }
     }
@@ -196,6 +200,31 @@ impl Images {
 
     fn is_phone(self) -> bool {
         self == Images::Phone
+    }
+
+    /// Every way of fusing, in the order the study runs them.
+    pub const ALL: [Images; 7] = [
+        Images::ErpDirect,
+        Images::FourViews,
+        Images::Phone,
+        Images::OperatorUnfiltered,
+        Images::OperatorFaceDropped,
+        Images::OperatorMasked,
+        Images::SixFaces,
+    ];
+
+    /// The name of a group of ways on the command line: `erp`, `four-views`, `phone`,
+    /// `operator` (its three ways) or `six-faces`.
+    pub fn group(self) -> &'static str {
+        match self {
+            Images::ErpDirect => "erp",
+            Images::FourViews => "four-views",
+            Images::Phone => "phone",
+            Images::OperatorUnfiltered | Images::OperatorFaceDropped | Images::OperatorMasked => {
+                "operator"
+            }
+            Images::SixFaces => "six-faces",
+        }
     }
 }
 
@@ -585,15 +614,10 @@ pub fn run_study(options: &StudyOptions, progress: &mut dyn FnMut(&str)) -> Resu
     let mut jobs: Vec<(Images, Depth, usize, usize)> = Vec::new();
     let (erp_total, phone_total) = (captured.erp.len(), captured.phone.len());
     for &depth in &options.depths {
-        for images in [
-            Images::ErpDirect,
-            Images::FourViews,
-            Images::Phone,
-            Images::OperatorUnfiltered,
-            Images::OperatorFaceDropped,
-            Images::OperatorMasked,
-            Images::SixFaces,
-        ] {
+        for images in Images::ALL
+            .into_iter()
+            .filter(|i| options.images.contains(i))
+        {
             let (sizes, total) = if images.is_phone() {
                 (&options.phone_frames, phone_total)
             } else {
@@ -684,6 +708,7 @@ mod tests {
             phone_frames: vec![20],
             voxel: 0.04,
             depths: Depth::ALL.to_vec(),
+            images: Images::ALL.to_vec(),
             threads: 1,
         };
         let mut results = Vec::new();

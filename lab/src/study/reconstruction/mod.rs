@@ -691,7 +691,7 @@ pub fn run_study(options: &StudyOptions, progress: &mut dyn FnMut(&str)) -> Resu
 /// Mean, smallest and largest value over the draws, by raw frames.
 #[cfg(test)]
 mod tests {
-    use super::report::{CaptureCounts, curve, frames_needed, report};
+    use super::report::{CaptureCounts, curve, frames_needed, images_arg, report};
     use super::*;
 
     #[test]
@@ -784,6 +784,17 @@ mod tests {
             depth_seconds: 0.0,
             megabytes: 1.0,
         }
+    }
+
+    #[test]
+    fn the_page_names_the_ways_of_fusing_a_partial_run_fused() {
+        assert_eq!(images_arg(&Images::ALL), "");
+        let some = [
+            Images::ErpDirect,
+            Images::OperatorUnfiltered,
+            Images::OperatorMasked,
+        ];
+        assert_eq!(images_arg(&some), " --images erp,operator");
     }
 
     #[test]

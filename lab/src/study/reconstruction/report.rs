@@ -56,6 +56,38 @@ pub(super) fn list(sizes: &[usize]) -> String {
         .join(",")
 }
 
+/// The page's `--images` argument: none when every way of fusing ran.
+pub(super) fn images_arg(images: &[Images]) -> String {
+    if Images::ALL.iter().all(|i| images.contains(i)) {
+        return String::new();
+    }
+    let mut groups: Vec<&str> = Vec::new();
+    for i in images {
+        if !groups.contains(&i.group()) {
+            groups.push(i.group());
+        }
+    }
+    format!(" --images {}", groups.join(","))
+}
+
+/// What the page says when only some ways of fusing ran: the others' rows come from earlier
+/// runs into the same folder (with the settings they were run with).
+fn images_note(images: &[Images]) -> String {
+    let missing: Vec<&str> = Images::ALL
+        .iter()
+        .filter(|i| !images.contains(i))
+        .map(|i| i.label())
+        .collect();
+    if missing.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " This run fused only the ways named by `--images`; rows of the others ({}) are those earlier runs left in the folder, and a way with no rows for a depth source has none on this page.",
+            missing.join("; ")
+        )
+    }
+}
+
 /// What the report reads of the capture: the raw frame counts and the operator's view.
 pub(super) struct CaptureCounts {
     pub(super) erp_frames: usize,
@@ -258,6 +290,8 @@ pub(super) fn report(
         TEMPLATE,
         &[
             ("scene", options.scene.display().to_string()),
+            ("images_arg", images_arg(&options.images)),
+            ("images_note", images_note(&options.images)),
             ("draws", options.draws.to_string()),
             ("stereo_draws", options.stereo_draws.to_string()),
             ("erp_frames", list(&options.erp_frames)),

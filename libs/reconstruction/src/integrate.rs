@@ -204,7 +204,7 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
 /// same operations in the same order, the branches as selects; lanes with both arguments 0
 /// (or NaN) take the scalar function's special values.
 #[inline]
-fn fast_atan2_x8(y: f32x8, x: f32x8) -> f32x8 {
+pub(crate) fn fast_atan2_x8(y: f32x8, x: f32x8) -> f32x8 {
     use std::f32::consts::{FRAC_PI_2, PI};
     let (ax, ay) = (x.abs(), y.abs());
     let swap = ay.simd_gt(ax);

@@ -45,10 +45,11 @@ use glam::Vec3;
 use panofleet_engine::resources::Parallelism;
 use panofleet_render::PinholeIntrinsics;
 use serde::{Deserialize, Serialize};
+use wide::f32x8;
 
 use crate::depth::{DepthError, DepthEstimator, EstimatedDepth};
 use crate::frame::{FrameKey, PosedImage, Projection, WorldToCamera};
-use crate::integrate::fast_atan2;
+use crate::integrate::{fast_atan2, fast_atan2_x8};
 
 /// How many earlier frames of a stream are kept as candidate partners: for an ERP, the last
 /// 32 kept (a frame is kept only when it lies at least half the shortest baseline from the last
@@ -265,6 +266,52 @@ fn project(projection: &Projection, q: Vec3) -> Option<(f32, f32)> {
         }
         pinhole => pinhole.project(q).map(|(c, r, _)| (c, r)),
     }
+}
+
+/// [`project`] of eight camera-frame points at once (their x, y and z lanes), bit for bit the
+/// scalar result in every lane: the same operations in the same order. A lane whose point has
+/// no projection (behind a pinhole, at the centre of an ERP, NaN) is false in the mask.
+#[inline]
+fn project_x8(
+    projection: &Projection,
+    x: f32x8,
+    y: f32x8,
+    z: f32x8,
+) -> ([f32; 8], [f32; 8], [bool; 8]) {
+    let (cols, rows, ok) = match projection {
+        Projection::Equirectangular { width, height } => {
+            let horizontal = (x * x + z * z).sqrt();
+            let ok = (horizontal * horizontal + y * y).simd_gt(f32x8::ZERO);
+            let lon = fast_atan2_x8(x, z);
+            let lat = fast_atan2_x8(-y, horizontal);
+            let pi = f32x8::splat(std::f32::consts::FRAC_1_PI);
+            let (half, w, h) = (
+                f32x8::splat(0.5),
+                f32x8::splat(*width as f32),
+                f32x8::splat(*height as f32),
+            );
+            (
+                (lon * pi * half + half) * w - half,
+                (-lat * pi + half) * h - half,
+                ok,
+            )
+        }
+        Projection::Pinhole(k) => {
+            let ok = z.simd_gt(f32x8::ZERO);
+            let inv = f32x8::ONE / z;
+            (
+                f32x8::splat(k.fx as f32) * x * inv + f32x8::splat(k.cx as f32),
+                f32x8::splat(k.fy as f32) * y * inv + f32x8::splat(k.cy as f32),
+                ok,
+            )
+        }
+    };
+    let mask = ok.to_bitmask();
+    (
+        cols.to_array(),
+        rows.to_array(),
+        std::array::from_fn(|k| mask & (1 << k) != 0),
+    )
 }
 
 /// ⌊x⌋ for the sampler's coordinates (`f32::floor` is a libm call without SSE 4.1).
@@ -607,13 +654,21 @@ enum Depths<'a> {
     PerPixel(&'a [f32]),
 }
 
+/// The reference's rays in a partner's camera frame, one array per axis (so eight pixels load
+/// as three lanes).
+struct PartnerRays {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    z: Vec<f32>,
+}
+
 /// A reference frame prepared for matching against its partners: each partner's view of the
 /// reference's rays (the point at depth t is a + b·t in the partner's camera frame), the
 /// reference's window means and variances, and scratch buffers, so a pass allocates little.
 struct Matcher<'a> {
     reference: &'a SweptFrame,
     partners: &'a [&'a SweptFrame],
-    views: Vec<(Vec3, Vec<Vec3>)>,
+    views: Vec<(Vec3, PartnerRays)>,
     half: usize,
     i_mean: Vec<f32>,
     i_var: Vec<f32>,
@@ -640,7 +695,17 @@ impl<'a> Matcher<'a> {
             .iter()
             .map(|p| {
                 let a = p.to_camera.apply(reference.centre);
-                let b = rays.iter().map(|r| p.to_camera.rotation * *r).collect();
+                let mut b = PartnerRays {
+                    x: Vec::with_capacity(n),
+                    y: Vec::with_capacity(n),
+                    z: Vec::with_capacity(n),
+                };
+                for r in &rays {
+                    let v = p.to_camera.rotation * *r;
+                    b.x.push(v.x);
+                    b.y.push(v.y);
+                    b.z.push(v.z);
+                }
                 (a, b)
             })
             .collect();
@@ -688,19 +753,52 @@ impl<'a> Matcher<'a> {
                 w,
                 |r, sums, seen_row| {
                     let mut warped = vec![0.0f32; w];
-                    for (c, (out, ok)) in warped.iter_mut().zip(seen_row.iter_mut()).enumerate() {
-                        let t = match depths {
-                            Depths::Uniform(t) => t,
-                            Depths::PerPixel(d) => d[r * w + c],
+                    let depth_at = |c: usize| match depths {
+                        Depths::Uniform(t) => t,
+                        Depths::PerPixel(d) => d[r * w + c],
+                    };
+                    let (bx, by, bz) = (
+                        &b.x[r * w..(r + 1) * w],
+                        &b.y[r * w..(r + 1) * w],
+                        &b.z[r * w..(r + 1) * w],
+                    );
+                    // Eight pixels at a time through the projection (bit for bit the scalar
+                    // one), then each sampled; the row's last pixels one by one.
+                    let lanes = w - w % 8;
+                    let (ax, ay, az) = (f32x8::splat(a.x), f32x8::splat(a.y), f32x8::splat(a.z));
+                    for c0 in (0..lanes).step_by(8) {
+                        let t: [f32; 8] = std::array::from_fn(|k| depth_at(c0 + k));
+                        let t8 = f32x8::from(t);
+                        let load = |v: &[f32]| {
+                            f32x8::from(std::array::from_fn::<f32, 8, _>(|k| v[c0 + k]))
                         };
+                        let (cols, rows, ok) = project_x8(
+                            &partner.projection,
+                            ax + load(bx) * t8,
+                            ay + load(by) * t8,
+                            az + load(bz) * t8,
+                        );
+                        for k in 0..8 {
+                            let v = if t[k] > 0.0 && ok[k] {
+                                partner.sample(cols[k], rows[k])
+                            } else {
+                                None
+                            };
+                            warped[c0 + k] = v.unwrap_or(0.0);
+                            seen_row[c0 + k] = v.is_some();
+                        }
+                    }
+                    for c in lanes..w {
+                        let t = depth_at(c);
+                        let q = *a + Vec3::new(bx[c], by[c], bz[c]) * t;
                         let v = if t > 0.0 {
-                            project(&partner.projection, *a + b[r * w + c] * t)
+                            project(&partner.projection, q)
                                 .and_then(|(col, rw)| partner.sample(col, rw))
                         } else {
                             None
                         };
-                        *out = v.unwrap_or(0.0);
-                        *ok = v.is_some();
+                        warped[c] = v.unwrap_or(0.0);
+                        seen_row[c] = v.is_some();
                     }
                     let line = &grey[r * w..(r + 1) * w];
                     let (sum_j, rest) = sums.split_at_mut(w);
@@ -1362,6 +1460,52 @@ mod tests {
                 same(&one.0, &many.0) && same(&one.1, &many.1),
                 "{threads} threads"
             );
+        }
+    }
+
+    #[test]
+    fn eight_lane_projection_is_the_scalar_one_bit_for_bit() {
+        // Points all round the camera, on its axes, at its centre, behind a pinhole and NaN.
+        let mut points = vec![
+            Vec3::ZERO,
+            Vec3::X,
+            -Vec3::X,
+            Vec3::Y,
+            -Vec3::Y,
+            Vec3::Z,
+            -Vec3::Z,
+            Vec3::new(0.0, 0.0, -0.0),
+            Vec3::new(f32::NAN, 1.0, 1.0),
+            Vec3::new(1e-30, -1e-30, 1e-30),
+        ];
+        let mut x = 0.1234f32;
+        for _ in 0..400 {
+            // A cheap deterministic scatter over [-3, 3]³.
+            let mut next = || {
+                x = (x * 997.0 + 0.618).fract();
+                6.0 * x - 3.0
+            };
+            points.push(Vec3::new(next(), next(), next()));
+        }
+        for projection in [erp(), pinhole()] {
+            for chunk in points.chunks(8) {
+                let lane = |k: usize| chunk.get(k).copied().unwrap_or(Vec3::ONE);
+                let lanes = |f: fn(Vec3) -> f32| {
+                    f32x8::from(std::array::from_fn::<f32, 8, _>(|k| f(lane(k))))
+                };
+                let (cols, rows, ok) =
+                    project_x8(&projection, lanes(|p| p.x), lanes(|p| p.y), lanes(|p| p.z));
+                for k in 0..8 {
+                    match project(&projection, lane(k)) {
+                        Some((c, r)) => {
+                            assert!(ok[k], "{:?}", lane(k));
+                            assert_eq!(c.to_bits(), cols[k].to_bits(), "{:?}", lane(k));
+                            assert_eq!(r.to_bits(), rows[k].to_bits(), "{:?}", lane(k));
+                        }
+                        None => assert!(!ok[k], "{:?}", lane(k)),
+                    }
+                }
+            }
         }
     }
 

@@ -89,34 +89,16 @@ pub fn run(args: ReconStudyArgs, out: &mut dyn Write) -> Result<(), CliError> {
             "subset sizes must be at least 1 frame".into(),
         ));
     }
-    let mut depths = Vec::new();
-    for name in &args.depths {
-        let depth = Depth::from_slug(name).ok_or_else(|| {
-            CliError::Usage(format!(
-                "--depths {name}: unknown depth source; use ground-truth, kinect-v1 or stereo"
-            ))
-        })?;
-        if !depths.contains(&depth) {
-            depths.push(depth);
-        }
-    }
-    let mut images = Vec::new();
-    for name in &args.images {
-        let group: Vec<Images> = Images::ALL
-            .into_iter()
-            .filter(|i| i.group() == name)
-            .collect();
-        if group.is_empty() {
-            return Err(CliError::Usage(format!(
-                "--images {name}: unknown way of fusing; use erp, four-views, phone, operator or six-faces"
-            )));
-        }
-        for i in group {
-            if !images.contains(&i) {
-                images.push(i);
-            }
-        }
-    }
+    let depths = choose("--depths", "depth source", &args.depths, &Depth::ALL, |d| {
+        d.slug()
+    })?;
+    let images = choose(
+        "--images",
+        "way of fusing",
+        &args.images,
+        &Images::ALL,
+        |i| i.group(),
+    )?;
     let doc = args
         .doc
         .clone()
@@ -144,4 +126,33 @@ pub fn run(args: ReconStudyArgs, out: &mut dyn Write) -> Result<(), CliError> {
         outln!(out, "wrote {}", doc.display());
     }
     Ok(())
+}
+
+/// The values a list flag names, each once and in the order of `all` within a name: a name
+/// picks every value whose `name` it is (`operator` picks three ways of fusing).
+fn choose<T: Copy + PartialEq>(
+    flag: &str,
+    what: &str,
+    names: &[String],
+    all: &[T],
+    name: impl Fn(T) -> &'static str,
+) -> Result<Vec<T>, CliError> {
+    let mut chosen = Vec::new();
+    for wanted in names {
+        let group: Vec<T> = all.iter().copied().filter(|&v| name(v) == wanted).collect();
+        if group.is_empty() {
+            let mut known: Vec<&str> = all.iter().map(|&v| name(v)).collect();
+            known.dedup();
+            return Err(CliError::Usage(format!(
+                "{flag} {wanted}: unknown {what}; use one of {}",
+                known.join(", ")
+            )));
+        }
+        for v in group {
+            if !chosen.contains(&v) {
+                chosen.push(v);
+            }
+        }
+    }
+    Ok(chosen)
 }

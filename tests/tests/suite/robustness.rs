@@ -1014,7 +1014,7 @@ fn the_studys_depth_sources_and_draws_are_checked_before_anything_runs() {
     for (extra, expected) in [
         (
             vec!["--depths", "ground-truth,lidar"],
-            "--depths lidar: unknown depth source; use ground-truth, kinect-v1 or stereo",
+            "--depths lidar: unknown depth source; use one of ground-truth, kinect-v1, stereo",
         ),
         (
             vec!["--stereo-draws", "0"],
@@ -1022,7 +1022,7 @@ fn the_studys_depth_sources_and_draws_are_checked_before_anything_runs() {
         ),
         (
             vec!["--images", "erp,fisheye"],
-            "--images fisheye: unknown way of fusing; use erp, four-views, phone, operator or six-faces",
+            "--images fisheye: unknown way of fusing; use one of erp, four-views, phone, operator, six-faces",
         ),
         (vec!["--draws", "101"], "--draws 101: use 1 to 100"),
     ] {

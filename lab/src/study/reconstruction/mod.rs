@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use panofleet_capture::CaptureRig;
 use panofleet_capture::session::{CaptureError, CaptureOptions, run_capture};
 use panofleet_capture::spec::{
-    CameraKindSpec, OperatorSpec, ViewsSpec, camera_specs, cameras_section,
+    CameraKindSpec, OperatorSpec, ScanSpec, ViewsSpec, camera_specs, cameras_section,
 };
 use panofleet_engine::io::{
     FolderLock, JsonLinesAppender, LockError, fingerprint, read_json_lines,
@@ -376,7 +376,9 @@ fn operator_scene(scene: &Scene) -> Result<Scene, StudyError> {
     Ok(s)
 }
 
-fn check_scene(scene: &Scene, path: &Path) -> Result<(), StudyError> {
+/// Checks the scene has the study's two cameras; returns the phone's sweep (`None`: it
+/// points level).
+fn check_scene(scene: &Scene, path: &Path) -> Result<Option<ScanSpec>, StudyError> {
     let err = |message: &str, fix: &str| StudyError::Setup {
         scene: path.display().to_string(),
         message: message.into(),
@@ -413,13 +415,13 @@ fn check_scene(scene: &Scene, path: &Path) -> Result<(), StudyError> {
                 "add the 72° phone camera of scenes/recon-study-room.ron",
             )
         })?;
-    if !matches!(phone.kind, CameraKindSpec::Perspective { .. }) {
-        return Err(err(
+    match phone.kind {
+        CameraKindSpec::Perspective { scan, .. } => Ok(scan),
+        _ => Err(err(
             "camera `phone` must be a perspective camera",
             "give it `kind: Perspective(fov_deg: 72)`",
-        ));
+        )),
     }
-    Ok(())
 }
 
 /// Opens the captured sequences and finds the operator's face.
@@ -570,7 +572,7 @@ fn read_results(path: &Path) -> Result<Vec<Fusion>, StudyError> {
 /// per step.
 pub fn run_study(options: &StudyOptions, progress: &mut dyn FnMut(&str)) -> Result<(), StudyError> {
     let mut scene = Scene::load(&options.scene).map_err(SimError::from)?;
-    check_scene(&scene, &options.scene)?;
+    let phone_scan = check_scene(&scene, &options.scene)?;
     scene.mapping = None;
     std::fs::create_dir_all(&options.out).map_err(|e| file_error(&options.out)(e.to_string()))?;
     // Held for the whole study: a second study into the folder would lose results.
@@ -685,7 +687,13 @@ pub fn run_study(options: &StudyOptions, progress: &mut dyn FnMut(&str)) -> Resu
             .map_err(|e| file_error(&results_path)(e.to_string()))?;
         results.push(fusion);
     }
-    write_report(options, &results, &captured, culler.visible_fraction())
+    write_report(
+        options,
+        &results,
+        &captured,
+        phone_scan,
+        culler.visible_fraction(),
+    )
 }
 
 /// Mean, smallest and largest value over the draws, by raw frames.
@@ -740,10 +748,18 @@ mod tests {
             erp_frames: 480,
             phone_frames: 960,
             operator_face: 2,
+            phone_scan: Some(ScanSpec {
+                yaw_deg: 120.0,
+                pitch_min_deg: -50.0,
+                pitch_max_deg: 50.0,
+                ..ScanSpec::default()
+            }),
         };
         let page = report(&options, &results, &counts, 0.838).unwrap();
         for part in [
             "ERP 1920×960 at 8 Hz: 480 frames; thesis 484",
+            "its heading swings 120° either way of the outward direction (every 6 s) and its pitch between −50° and +50° (every 4.3 s), so it sees the floor, the table top and the ceiling as well as the walls",
+            "a phone swinging ±120° in heading every 6 s and −50°…+50° in pitch every 4.3 s",
             "(83.8 % of it)",
             "## Frames needed for a near-optimal mesh (§3.4.2)",
             "| 360°: four 90° views | ground-truth depth | 0.705 | 480 | 16.04 |",

@@ -5,6 +5,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::Path;
 
+use panofleet_capture::spec::ScanSpec;
 use panofleet_engine::io::write_atomic;
 
 use super::{Captured, Depth, Fusion, Images, StudyError, StudyOptions, file_error, thesis};
@@ -93,18 +94,22 @@ pub(super) struct CaptureCounts {
     pub(super) erp_frames: usize,
     pub(super) phone_frames: usize,
     pub(super) operator_face: usize,
+    /// The phone's sweep, from the scene (`None`: it points level).
+    pub(super) phone_scan: Option<ScanSpec>,
 }
 
 pub(super) fn write_report(
     options: &StudyOptions,
     results: &[Fusion],
     captured: &Captured,
+    phone_scan: Option<ScanSpec>,
     visible: f64,
 ) -> Result<(), StudyError> {
     let counts = CaptureCounts {
         erp_frames: captured.erp.len(),
         phone_frames: captured.phone.len(),
         operator_face: captured.operator_face,
+        phone_scan,
     };
     let doc = report(options, results, &counts, visible)?;
     write_atomic(&options.doc, |out| {
@@ -307,6 +312,8 @@ pub(super) fn report(
             ("room_area", format!("{:.2}", thesis::ROOM_AREA)),
             ("erp_count", counts.erp_frames.to_string()),
             ("phone_count", counts.phone_frames.to_string()),
+            ("phone_scan", phone_scan(counts.phone_scan)),
+            ("phone_sweep", phone_sweep(counts.phone_scan)),
             ("visible", format!("{:.1}", visible * 100.0)),
             ("figure_3_6", figure),
             ("thesis_erp_frames", thesis::ERP_FRAMES_NEEDED.to_string()),
@@ -328,4 +335,50 @@ pub(super) fn report(
             ("erp_views_faces", kinds),
         ],
     ))
+}
+
+/// How the phone points, for the setup: its sweep as the scene gives it.
+fn phone_scan(scan: Option<ScanSpec>) -> String {
+    let Some(s) = scan else {
+        return "it points level in the outward direction, so it sees the walls and little of the floor, the table top or the ceiling".into();
+    };
+    let sees = if s.pitch_min_deg <= -30.0 && s.pitch_max_deg >= 30.0 {
+        ", so it sees the floor, the table top and the ceiling as well as the walls"
+    } else {
+        ""
+    };
+    format!(
+        "its heading swings {}° either way of the outward direction (every {} s) and its pitch between {}° and {}° (every {} s){sees}",
+        s.yaw_deg,
+        s.yaw_period_s,
+        signed(s.pitch_min_deg),
+        signed(s.pitch_max_deg),
+        s.pitch_period_s
+    )
+}
+
+/// The phone's sweep in a few words, for the caveat about its stereo.
+fn phone_sweep(scan: Option<ScanSpec>) -> String {
+    match scan {
+        None => "a phone pointing level".into(),
+        Some(s) => format!(
+            "a phone swinging ±{}° in heading every {} s and {}°…{}° in pitch every {} s",
+            s.yaw_deg,
+            s.yaw_period_s,
+            signed(s.pitch_min_deg),
+            signed(s.pitch_max_deg),
+            s.pitch_period_s
+        ),
+    }
+}
+
+/// Degrees with a typographic sign (−50, +50, 0).
+fn signed(v: f32) -> String {
+    if v > 0.0 {
+        format!("+{v}")
+    } else if v < 0.0 {
+        format!("−{}", -v)
+    } else {
+        "0".into()
+    }
 }

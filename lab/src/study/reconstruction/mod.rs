@@ -303,9 +303,9 @@ pub struct Fusion {
     /// Wall time integrating, seconds (not deterministic).
     pub integrate_seconds: f64,
     /// Wall time in the depth source (stereo's matching; the noise model's), seconds (not
-    /// deterministic; 0 in rows written before it was kept).
+    /// deterministic; absent in rows written before it was kept).
     #[serde(default)]
-    pub depth_seconds: f64,
+    pub depth_seconds: Option<f64>,
     /// Memory of the map, MB.
     pub megabytes: f64,
 }
@@ -549,7 +549,7 @@ fn fuse(
             accuracy: eval.accuracy,
             completeness: eval.completeness,
             integrate_seconds: seconds,
-            depth_seconds,
+            depth_seconds: Some(depth_seconds),
             megabytes: map.memory().megabytes(),
         },
         fused,
@@ -737,7 +737,7 @@ mod tests {
                         r.depth = depth;
                         r.integrate_seconds = 0.01 * frames as f64;
                         if depth == Depth::Stereo {
-                            r.depth_seconds = 2.0 * frames as f64;
+                            r.depth_seconds = Some(2.0 * frames as f64);
                         }
                         results.push(r);
                     }
@@ -767,7 +767,8 @@ mod tests {
             "here the `back` view",
             "| 20 | 0.605 (0.600–0.610) | 0.605 (0.600–0.610) | 0.605 (0.600–0.610) |",
             "| 20 | 0.605 | 0.605 | 0.605 |",
-            "| 360°: ERP fused directly | Kinect v1 depth noise | 0.710 | 0.605 | 1.000 | 0.710 | 0.0 ms | 10.0 ms | 1.0 MB |",
+            "| 360°: ERP fused directly | Kinect v1 depth noise | 0.710 | 0.605 | 1.000 | 0.710 | – | 10.0 ms | 1.0 MB |",
+            "its recall is 0.710 against the ERP's 0.710 (100.0 % of it: 480 phone frames, 480 ERP frames)",
             "| 360°: ERP fused directly | depth from colour (stereo) | 0.710 | 0.605 | 1.000 | 0.710 | 2000.0 ms | 10.0 ms | 1.0 MB |",
         ] {
             assert!(page.contains(part), "{part:?} is missing from:\n{page}");
@@ -797,7 +798,7 @@ mod tests {
             accuracy: 0.01,
             completeness: 0.02,
             integrate_seconds: 0.1,
-            depth_seconds: 0.0,
+            depth_seconds: None,
             megabytes: 1.0,
         }
     }
@@ -840,6 +841,11 @@ mod tests {
         let r2 = vec![fusion(5, 0, 0.96), fusion(100, 0, 0.99)];
         let c2 = curve(&r2, Images::FourViews, Depth::GroundTruth, |f| f.fscore);
         assert_eq!(frames_needed(&c2), Some((5, 0.99)));
+        // A camera whose best mesh is no mesh has no frames needed.
+        assert_eq!(
+            frames_needed(&[(20.0, 0.0, 0.0, 0.0), (100.0, 0.05, 0.05, 0.05)]),
+            None
+        );
         assert!(curve(&r, Images::Phone, Depth::GroundTruth, |f| f.fscore).is_empty());
     }
 }

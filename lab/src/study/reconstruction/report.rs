@@ -42,11 +42,19 @@ pub(super) fn curve(
 /// The fewest raw frames whose mean F-score is within 5 % of the best mean.
 pub(super) fn frames_needed(points: &[(f64, f64, f64, f64)]) -> Option<(usize, f64)> {
     let best = points.iter().map(|p| p.1).fold(f64::MIN, f64::max);
+    if best < USABLE_FSCORE {
+        // No subset gives a mesh worth the name: "within 5 % of the best" means nothing.
+        return None;
+    }
     points
         .iter()
         .find(|p| p.1 >= 0.95 * best)
         .map(|p| (p.0 as usize, best))
 }
+
+/// The best F-score below which a camera is said to give no usable mesh, and has no frames
+/// needed.
+pub(super) const USABLE_FSCORE: f64 = 0.1;
 
 /// `[5, 20]` as `5,20`, as the command line takes it.
 pub(super) fn list(sizes: &[usize]) -> String {
@@ -214,13 +222,21 @@ pub(super) fn report(
     let mut needed = String::new();
     for &depth in &depths {
         for i in cameras.iter().chain([Images::SixFaces].iter()) {
-            if let Some((n, best)) = frames_needed(&curve(results, *i, depth, f)) {
+            let points = curve(results, *i, depth, f);
+            if let Some((n, best)) = frames_needed(&points) {
                 let _ = writeln!(
                     needed,
                     "| {} | {} | {best:.3} | {n} | {:.2} |",
                     i.label(),
                     depth.label(),
                     n as f64 / thesis::ROOM_AREA
+                );
+            } else if let Some(best) = points.iter().map(|p| p.1).reduce(f64::max) {
+                let _ = writeln!(
+                    needed,
+                    "| {} | {} | {best:.3} | no usable mesh (best F-score below {USABLE_FSCORE}) | – |",
+                    i.label(),
+                    depth.label(),
                 );
             }
         }
@@ -272,16 +288,25 @@ pub(super) fn report(
                 .iter()
                 .find(|p| p.0 as usize == 20)
                 .map_or("–".into(), |p| format!("{:.3}", p.1));
-            let per_frame = |seconds: fn(&Fusion) -> f64| {
-                all.iter().map(|r| seconds(r)).sum::<f64>()
-                    / all.iter().map(|r| r.frames).sum::<usize>().max(1) as f64
-                    * 1e3
+            // Over the rows that kept the time (older rows lack the depth source's).
+            let per_frame = |seconds: fn(&Fusion) -> Option<f64>| {
+                let kept: Vec<(f64, usize)> = all
+                    .iter()
+                    .filter_map(|r| seconds(r).map(|s| (s, r.frames)))
+                    .collect();
+                let frames: usize = kept.iter().map(|k| k.1).sum();
+                (frames > 0).then(|| {
+                    format!(
+                        "{:.1} ms",
+                        kept.iter().map(|k| k.0).sum::<f64>() / frames as f64 * 1e3
+                    )
+                })
             };
-            let ms = per_frame(|r| r.integrate_seconds);
-            let depth_ms = per_frame(|r| r.depth_seconds);
+            let ms = per_frame(|r| Some(r.integrate_seconds)).unwrap_or_else(|| "–".into());
+            let depth_ms = per_frame(|r| r.depth_seconds).unwrap_or_else(|| "–".into());
             let _ = writeln!(
                 kinds,
-                "| {} | {} | {:.3} | {twenty} | {:.3} | {:.3} | {depth_ms:.1} ms | {ms:.1} ms | {:.1} MB |",
+                "| {} | {} | {:.3} | {twenty} | {:.3} | {:.3} | {depth_ms} | {ms} | {:.1} MB |",
                 i.label(),
                 depth.label(),
                 full.fscore,
@@ -313,6 +338,7 @@ pub(super) fn report(
             ("erp_count", counts.erp_frames.to_string()),
             ("phone_count", counts.phone_frames.to_string()),
             ("phone_scan", phone_scan(counts.phone_scan)),
+            ("phone_coverage", phone_coverage(results)),
             ("phone_sweep", phone_sweep(counts.phone_scan)),
             ("visible", format!("{:.1}", visible * 100.0)),
             ("figure_3_6", figure),
@@ -380,5 +406,27 @@ fn signed(v: f32) -> String {
         format!("−{}", -v)
     } else {
         "0".into()
+    }
+}
+
+/// The phone's whole-loop recall with the rendered depth against the ERP's, as a sentence:
+/// how much of what the 360° camera sees the phone's sweep covers.
+fn phone_coverage(results: &[Fusion]) -> String {
+    let whole = |i: Images| {
+        results
+            .iter()
+            .filter(|r| r.images == i && r.depth == Depth::GroundTruth)
+            .max_by_key(|r| r.frames)
+    };
+    match (whole(Images::Phone), whole(Images::ErpDirect)) {
+        (Some(phone), Some(erp)) if erp.recall > 0.0 => format!(
+            "over the whole loop with the rendered depth its recall is {:.3} against the ERP's {:.3} ({:.1} % of it: {} phone frames, {} ERP frames)",
+            phone.recall,
+            erp.recall,
+            100.0 * phone.recall / erp.recall,
+            phone.frames,
+            erp.frames
+        ),
+        _ => "this run has no whole-loop rows with the rendered depth of both the phone and the ERP to compare their coverage".into(),
     }
 }

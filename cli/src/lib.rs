@@ -22,6 +22,7 @@ mod bench;
 mod capture;
 mod eval;
 mod eval_depth;
+mod eval_traj;
 mod explore;
 mod fuse;
 mod inspect;
@@ -78,6 +79,9 @@ enum Command {
     /// Depth from colour (multi-view stereo) on a sequence with stored depth, scored against
     /// it: completeness, AbsRel, RMSE, δ < 1.25, overall and per surface kind.
     EvalDepth(eval_depth::EvalDepthArgs),
+    /// An estimated camera trajectory against the true one (TUM files), as evo scores them:
+    /// ATE RMSE after Sim(3) alignment and per path length, RPE per metre.
+    EvalTraj(eval_traj::EvalTrajArgs),
     /// Run (or resume) the thesis's reconstruction study (§3.4: 360° vs perspective, frames
     /// needed, operator removal, ERP vs views vs faces) and write its document with plots.
     ReconStudy(recon_study::ReconStudyArgs),
@@ -254,6 +258,7 @@ fn dispatch(cli: Cli, out: &mut dyn Write) -> Result<(), CliError> {
         Command::Fuse(args) => fuse::run(args, out),
         Command::Eval(args) => eval::run(args, out),
         Command::EvalDepth(args) => eval_depth::run(args, out),
+        Command::EvalTraj(args) => eval_traj::run(args, out),
         Command::ReconStudy(args) => recon_study::run(args, out),
         Command::Explore(args) => explore::run(args, out),
     }

@@ -18,6 +18,7 @@
 //! | [`stereo`] | depth from colour: the sphere sweep (ERP) and the plane sweep (pinhole), one method |
 //! | [`depth_eval`] | estimated depth against the truth: completeness, AbsRel, RMSE, δ < 1.25, per surface kind |
 //! | [`pose_drift`] | pose sources: ground truth, random-walk drift |
+//! | [`trajectory_eval`] | an estimated trajectory against the truth: ATE after Sim(3)/SE(3) alignment, RPE per metre (evo's conventions) |
 //! | [`ground_truth`] | the static scene's surfaces as the mesh and points maps are scored against |
 //! | [`evaluation`] | accuracy, completeness, precision, recall, F-score, Chamfer; visibility culling |
 //! | [`capture`] | captured frames; capture folders written and read (ScanNet / Atlas layout) |
@@ -38,6 +39,7 @@ pub mod picture;
 pub mod pose_drift;
 pub mod sequence_fusion;
 pub mod stereo;
+pub mod trajectory_eval;
 pub mod volume;
 
 #[cfg(test)]
@@ -54,4 +56,5 @@ pub use marching_cubes::{MeshExtractor, MeshOptions, extract_mesh};
 pub use mesh::{ColouredMesh, PlyError, PointCloud};
 pub use pose_drift::{DriftModel, PoseSource};
 pub use sequence_fusion::{FuseOptions, FuseReport, fuse_sequence};
+pub use trajectory_eval::{Alignment, TrajectoryOptions, TrajectoryReport, evaluate_trajectory};
 pub use volume::{BlockKey, MemoryUsage, TsdfConfig, TsdfVolume, VolumeError};

@@ -29,5 +29,6 @@ mod step_rules_properties;
 mod thetaimu_capture;
 mod thetaimu_format;
 mod train_cli;
+mod trajectory_eval;
 mod validation;
 mod world_model;

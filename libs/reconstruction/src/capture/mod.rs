@@ -16,5 +16,5 @@ pub mod reader;
 pub mod writer;
 
 pub use captured::{CapturedFrame, FrameKind, ViewFrame};
-pub use reader::{DatasetError, ProjectionHint, ReadOptions, Sequence, find_sequences};
+pub use reader::{DatasetError, ProjectionHint, ReadOptions, Sequence, find_sequences, read_tum};
 pub use writer::{CameraInfo, CaptureWriter, ExportError, WriteOptions};

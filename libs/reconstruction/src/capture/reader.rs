@@ -231,16 +231,9 @@ fn numbers(text: &str) -> Result<Vec<f64>, String> {
         .collect()
 }
 
-/// The poses of the frames `stems` of sequence `dir` from its TUM trajectory `path`
-/// (`timestamp tx ty tz qx qy qz qw` a line, camera-to-world, OpenCV camera axes; `#` starts a
-/// comment). With the sequence's `frames.csv` (columns `index` and `time_ns`, as `panofleet
-/// capture` writes) each frame takes the pose stamped within 1 ms of its time; without it the
-/// trajectory must hold one pose per frame, in frame order.
-pub fn tum_poses(
-    path: &Path,
-    dir: &Path,
-    stems: &[String],
-) -> Result<Vec<CameraPose>, DatasetError> {
+/// A TUM trajectory file: `(timestamp, camera-to-world pose)` a line, in file order
+/// (`timestamp tx ty tz qx qy qz qw`; `#` starts a comment). Errors name the file and line.
+pub fn read_tum(path: &Path) -> Result<Vec<(f64, CameraPose)>, DatasetError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     let bad = |line: usize, message: String| DatasetError::BadPose {
         path: path.to_path_buf(),
@@ -292,6 +285,20 @@ pub fn tum_poses(
         validate_pose(&pose).map_err(|e| bad(i + 1, e.to_string()))?;
         stamped.push((v[0], pose));
     }
+    Ok(stamped)
+}
+
+/// The poses of the frames `stems` of sequence `dir` from its TUM trajectory `path`
+/// (`timestamp tx ty tz qx qy qz qw` a line, camera-to-world, OpenCV camera axes; `#` starts a
+/// comment). With the sequence's `frames.csv` (columns `index` and `time_ns`, as `panofleet
+/// capture` writes) each frame takes the pose stamped within 1 ms of its time; without it the
+/// trajectory must hold one pose per frame, in frame order.
+pub fn tum_poses(
+    path: &Path,
+    dir: &Path,
+    stems: &[String],
+) -> Result<Vec<CameraPose>, DatasetError> {
+    let stamped = read_tum(path)?;
     let times = frame_times(dir)?;
     match times {
         None if stamped.len() == stems.len() => Ok(stamped.into_iter().map(|(_, p)| p).collect()),

@@ -35,7 +35,9 @@ use spec::{ExplorePlanner, ExploreSpec, MissionSpec, mission_spec};
 
 use coverage::{CoverageSettings, CoverageTarget};
 use explored::{ExploredGrid, Frontier, Projection};
-use planners::{Robot, assign_frontiers, assign_viewpoints, sweep_routes};
+use planners::{
+    Robot, START_UP_METRES, assign_frontiers, assign_viewpoints, start_up_goals, sweep_routes,
+};
 
 /// One measurement of an exploration in progress.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -305,8 +307,11 @@ pub fn explore(
         }
         ex.frontiers = ex.explored.frontiers(ex.spec.min_frontier);
         ex.last_update = Some(tick);
+        // Before the map shows any free floor (depth from colour needs the robots to move
+        // first) the map-reading planners have nothing to go on: the fleet fans out a metre.
+        let starting = ex.spec.planner != ExplorePlanner::Sweep && ex.explored.counts().0 == 0;
         // A frontier goal whose frontier is gone is given up for a new one.
-        if ex.spec.planner == ExplorePlanner::Frontier {
+        if ex.spec.planner == ExplorePlanner::Frontier && !starting {
             for r in robots.iter_mut().filter(|r| !r.needs_goal) {
                 let near =
                     |c: &Cell| (c.row - r.goal.row).abs() <= 1 && (c.col - r.goal.col).abs() <= 1;
@@ -318,6 +323,14 @@ pub fn explore(
             }
         }
         let assigned: Vec<(u32, Option<Cell>)> = match ex.spec.planner {
+            _ if starting => start_up_goals(
+                &robots,
+                &grid.map,
+                grid.version,
+                &mut tables,
+                world_cfg.cell_size,
+                START_UP_METRES,
+            ),
             ExplorePlanner::Frontier => {
                 let mut a = assign_frontiers(
                     &robots,

@@ -340,6 +340,63 @@ pub fn sweep_routes(map: &GridMap, dock: Cell, spacing: u32, robots: usize) -> V
         .collect()
 }
 
+/// How far a robot walks before the fleet's map shows it any free floor, metres: depth from
+/// colour gives nothing until a camera has frames a baseline apart, so a fleet on stereo must
+/// move before any planner that reads the map has something to read.
+pub const START_UP_METRES: f32 = 1.0;
+
+/// Start-up goals, for a fleet whose map shows no free floor yet: each robot that needs a goal
+/// walks about `metres` by path in a direction of its own (its id times the golden angle, so
+/// the fleet fans out) — to the reachable cell at that path distance whose direction from the
+/// robot is nearest — kept distinct from the other goals.
+pub fn start_up_goals(
+    robots: &[Robot],
+    map: &GridMap,
+    grid_version: u64,
+    tables: &mut DistanceTables,
+    cell_size: f32,
+    metres: f32,
+) -> Vec<(u32, Option<Cell>)> {
+    let steps = ((metres / cell_size).round() as u32).max(1);
+    let mut goals: Vec<Cell> = robots
+        .iter()
+        .filter(|r| !r.needs_goal)
+        .map(|r| r.goal)
+        .collect();
+    let mut out = Vec::new();
+    for r in robots.iter().filter(|r| r.needs_goal) {
+        let from = tables.get_or_compute(map, grid_version, r.cell);
+        let angle = r.id as f32 * 2.399_963;
+        let (dx, dy) = (angle.cos(), angle.sin());
+        // The farthest reachable path distance up to `steps`, then the best-aligned cell at it.
+        let mut best: Option<(u32, f32, Cell)> = None;
+        for row in 0..map.height() as i32 {
+            for col in 0..map.width() as i32 {
+                let c = Cell { row, col };
+                let d = from.get(c);
+                if d == UNREACHABLE || d == 0 || d > steps {
+                    continue;
+                }
+                let (x, y) = ((col - r.cell.col) as f32, (r.cell.row - row) as f32);
+                let along = (x * dx + y * dy) / (x * x + y * y).sqrt();
+                let better = best.is_none_or(|(bd, ba, _)| d > bd || (d == bd && along > ba));
+                if better {
+                    best = Some((d, along, c));
+                }
+            }
+        }
+        let goal = best.and_then(|(_, _, target)| {
+            let taken: BTreeSet<Cell> = goals.iter().copied().collect();
+            nearest_untaken(map, target, &taken)
+        });
+        if let Some(g) = goal {
+            goals.push(g);
+        }
+        out.push((r.id, goal));
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -451,5 +508,46 @@ mod tests {
             ]
         );
         assert_eq!((routes[0].len(), routes[1].len()), (5, 4));
+    }
+
+    #[test]
+    fn a_fleet_with_an_empty_map_fans_out_a_walk_apart() {
+        let m = map(&[
+            "...............",
+            "...............",
+            "...............",
+            "...............",
+            "...............",
+            "...............",
+            "...............",
+        ]);
+        let dock = Cell::new(3, 7);
+        let robots: Vec<Robot> = (0..4)
+            .map(|id| Robot {
+                id,
+                cell: Cell::new(3, 5 + id as i32),
+                goal: Cell::new(3, 5 + id as i32),
+                needs_goal: true,
+            })
+            .collect();
+        let mut tables = DistanceTables::default();
+        // 0.5 m cells: a metre is two steps of path.
+        let a = start_up_goals(&robots, &m, 1, &mut tables, 0.5, 1.0);
+        let goals: Vec<Cell> = a.iter().map(|(_, g)| g.expect("a goal")).collect();
+        let distinct: BTreeSet<Cell> = goals.iter().copied().collect();
+        assert_eq!(distinct.len(), 4, "{goals:?}");
+        for (r, g) in robots.iter().zip(&goals) {
+            let d = (g.row - r.cell.row).abs() + (g.col - r.cell.col).abs();
+            assert!((1..=3).contains(&d), "{r:?} → {g:?}");
+        }
+        // Not all one way: the directions differ by the golden angle.
+        assert!(goals.iter().any(|g| g.row < dock.row) && goals.iter().any(|g| g.row > dock.row));
+        // A robot that keeps its goal keeps it, and nobody is sent there.
+        let mut kept = robots.clone();
+        kept[0].needs_goal = false;
+        kept[0].goal = goals[1];
+        let b = start_up_goals(&kept, &m, 1, &mut tables, 0.5, 1.0);
+        assert_eq!(b.len(), 3);
+        assert!(b.iter().all(|(_, g)| *g != Some(goals[1])), "{b:?}");
     }
 }

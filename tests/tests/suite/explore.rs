@@ -13,6 +13,12 @@ use panofleet::systems::metrics::validation::{GoalRule, validate_episode};
 /// 360° cameras; the given planner and policy. Robots of 0.3 m on 0.5 m cells clear each
 /// other when one follows another round a corner (0.35 m apart at the closest).
 fn flat(planner: &str, policy: &str, robots: usize, end: &str) -> Scene {
+    let text = flat_text(planner, policy, robots, end);
+    Scene::from_ron(&text, None).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The text of [`flat`].
+fn flat_text(planner: &str, policy: &str, robots: usize, end: &str) -> String {
     let agents: Vec<String> = (0..robots)
         .map(|i| format!("(start: (5, {c}), goal: (5, {c}))", c = 1 + i))
         .collect();
@@ -44,7 +50,7 @@ fn flat(planner: &str, policy: &str, robots: usize, end: &str) -> Scene {
 )"#,
         agents = agents.join(", ")
     );
-    Scene::from_ron(&text, None).unwrap_or_else(|e| panic!("{e}"))
+    text
 }
 
 #[test]
@@ -83,6 +89,40 @@ fn a_fleet_explores_the_flat_from_its_map_until_the_target_coverage() {
             summary.grid_collisions, 0,
             "{planner}: PIBT never makes a reverted move"
         );
+        validate_episode(&sim, &starts, GoalRule::NotRequired)
+            .unwrap_or_else(|e| panic!("{planner}: {e}"));
+    }
+}
+
+#[test]
+fn a_fleet_mapping_from_colour_alone_sets_out_and_explores() {
+    // Depth from colour gives nothing before a camera has moved: the map-reading planners
+    // must get the fleet going (a start-up walk) rather than wait on an empty map.
+    for planner in ["Frontier", "Viewpoints"] {
+        let text = flat_text(planner, "Pibt()", 2, "TickBudget")
+            .replace(
+                "mapping: (voxel: 0.05)",
+                "mapping: (voxel: 0.05, depth: Stereo())",
+            )
+            .replace("width: 128, height: 64", "width: 256, height: 128")
+            .replace("every: Metres(0.5)", "every: Metres(0.25)");
+        assert!(text.contains("Stereo()") && text.contains("width: 256"));
+        let scene = Scene::from_ron(&text, None).unwrap_or_else(|e| panic!("{e}"));
+        let starts = scene.instance().unwrap().agents.starts;
+        let mut sim = panofleet::testkit::build(scene, 2).unwrap();
+        sim.world_mut().insert_resource(TrajectoryLog::default());
+        sim.run(80);
+        let ex = sim.resource::<Exploration>();
+        assert!(ex.goals_given >= 2, "{planner}: {} goals", ex.goals_given);
+        let last = ex.history.last().expect("coverage was measured");
+        assert!(last.images > 2, "{planner}: {} images", last.images);
+        assert!(
+            ex.coverage() > 0.05,
+            "{planner}: coverage {} from colour",
+            ex.coverage()
+        );
+        let summary = panofleet::testkit::summarize(&mut sim);
+        assert_eq!(summary.physical_collisions, 0, "{planner}");
         validate_episode(&sim, &starts, GoalRule::NotRequired)
             .unwrap_or_else(|e| panic!("{planner}: {e}"));
     }

@@ -40,6 +40,14 @@ pub struct Robot {
     pub needs_goal: bool,
 }
 
+/// A new goal near `target`: the nearest free cell no goal in `goals` holds, added to them.
+fn claim(map: &GridMap, target: Cell, goals: &mut Vec<Cell>) -> Option<Cell> {
+    let taken: BTreeSet<Cell> = goals.iter().copied().collect();
+    let g = nearest_untaken(map, target, &taken)?;
+    goals.push(g);
+    Some(g)
+}
+
 /// The nearest free cell of `map` to `target` (breadth-first) that is not in `taken`.
 pub fn nearest_untaken(map: &GridMap, target: Cell, taken: &BTreeSet<Cell>) -> Option<Cell> {
     if !map.contains(target) {
@@ -137,12 +145,8 @@ pub fn assign_frontiers(
         }
         let goal = best.and_then(|(_, i, target)| {
             claimed.insert(i);
-            let taken: BTreeSet<Cell> = goals.iter().copied().collect();
-            nearest_untaken(map, target, &taken)
+            claim(map, target, &mut goals)
         });
-        if let Some(g) = goal {
-            goals.push(g);
-        }
         out.push((r.id, goal));
     }
     out
@@ -294,13 +298,7 @@ pub fn assign_viewpoints(
                 best = Some((score, c));
             }
         }
-        let goal = best.and_then(|(_, c)| {
-            let taken: BTreeSet<Cell> = goals.iter().copied().collect();
-            nearest_untaken(map, c, &taken)
-        });
-        if let Some(g) = goal {
-            goals.push(g);
-        }
+        let goal = best.and_then(|(_, c)| claim(map, c, &mut goals));
         out.push((r.id, goal));
     }
     out
@@ -385,13 +383,7 @@ pub fn start_up_goals(
                 }
             }
         }
-        let goal = best.and_then(|(_, _, target)| {
-            let taken: BTreeSet<Cell> = goals.iter().copied().collect();
-            nearest_untaken(map, target, &taken)
-        });
-        if let Some(g) = goal {
-            goals.push(g);
-        }
+        let goal = best.and_then(|(_, _, target)| claim(map, target, &mut goals));
         out.push((r.id, goal));
     }
     out

@@ -5,7 +5,8 @@ rooms with 360° cameras.
   in Rust): the engine's grid world with actions from Python.
 - ``World``: any scene run by its own policy (PIBT, LaCAM, DCC with its shield, ...), with the
   trajectory, the summary, captured frames and fused meshes as NumPy arrays.
-- ``load_scene``, ``evaluate_mesh``, ``GridConfig`` (POGEMA's keywords), ``pogema_v0``.
+- ``load_scene``, ``evaluate_mesh``, ``evaluate_trajectory`` (ATE and RPE, as evo),
+  ``GridConfig`` (POGEMA's keywords), ``pogema_v0``.
 - ``bench`` (a benchmark sweep and its records), ``fuse_folder`` (a capture folder fused
   into a mesh, depth from colour included).
 
@@ -19,11 +20,11 @@ from . import _native
 from ._native import SceneError, __version__
 from .config import GridConfig
 from .lab import bench, fuse_folder
-from .world import Mesh, Trajectory, World, evaluate_mesh
+from .world import Mesh, Trajectory, World, evaluate_mesh, evaluate_trajectory
 
 __all__ = [
     "SceneError", "GridConfig", "ParallelEnv", "FleetGymEnv", "VectorEnv", "World", "Mesh",
-    "Trajectory", "load_scene", "evaluate_mesh", "bench", "fuse_folder", "pogema_v0", "__version__",
+    "Trajectory", "load_scene", "evaluate_mesh", "evaluate_trajectory", "bench", "fuse_folder", "pogema_v0", "__version__",
 ]
 
 

@@ -4,6 +4,7 @@ the fleet's meshes as NumPy arrays; meshes scored as `panofleet eval` scores the
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from typing import List, Optional
 
@@ -147,3 +148,29 @@ def evaluate_mesh(predicted: Mesh, reference: Mesh, threshold: float = 0.05, see
 
     return json.loads(_native.evaluate_mesh(*parts(predicted), *parts(reference),
                                             threshold=float(threshold), seed=int(seed)))
+
+
+def evaluate_trajectory(estimated, reference, align: str = "sim3", max_time_diff: float = 0.01,
+                        delta: float = 1.0) -> dict:
+    """An estimated camera trajectory scored against the true one, as ``panofleet eval-traj``
+    (and evo) score it: poses associated by time within `max_time_diff` seconds, the estimate
+    aligned by Umeyama (``"sim3"``, ``"se3"`` or ``"none"``), the ATE (``ate``: rmse, mean,
+    median, std, min, max, metres; ``ate_rmse_percent_of_path``) and the RPE over `delta`
+    metres (``rpe_translation`` metres, ``rpe_rotation_deg``). Each trajectory is a TUM file
+    path or an (N, 8) array of ``t tx ty tz qx qy qz qw`` rows (camera to world)."""
+
+    def part(t, what):
+        if isinstance(t, (str, os.PathLike)):
+            return os.fspath(t), None
+        a = np.asarray(t, dtype=np.float64)
+        if a.ndim != 2 or a.shape[1] != 8:
+            raise ValueError(f"the {what} must be a TUM file path or an (N, 8) array of "
+                             f"t tx ty tz qx qy qz qw rows, not an array of shape {a.shape}")
+        return None, np.ascontiguousarray(a, dtype="<f8").tobytes()
+
+    est_path, est_rows = part(estimated, "estimated trajectory")
+    ref_path, ref_rows = part(reference, "reference trajectory")
+    return json.loads(_native.evaluate_trajectory(est_path, est_rows, ref_path, ref_rows,
+                                                  align=str(align),
+                                                  max_time_diff=float(max_time_diff),
+                                                  delta=float(delta)))

@@ -7,7 +7,7 @@
 //! | `GridEnv` | one scene's world stepped by Python ([`env::GridEnv`]) |
 //! | `VectorEnv` | N worlds stepped in parallel, arrays stacked ([`vector`]) |
 //! | `World` | any scene run by its own policy: ticks, trajectory, summary, captured frames, meshes ([`world`]) |
-//! | `load_scene`, `evaluate_mesh` | a scene checked and described; a mesh scored against another |
+//! | `load_scene`, `evaluate_mesh`, `evaluate_trajectory` | a scene checked and described; a mesh scored against another; a camera trajectory against another |
 //! | `bench`, `fuse_folder` | a benchmark sweep; a capture folder fused into a mesh ([`lab`]) |
 //!
 //! Errors of the engine become `panofleet.SceneError` (bad scenes, with file:line:column and
@@ -152,6 +152,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(load_scene, m)?)?;
     m.add_function(wrap_pyfunction!(world::evaluate_mesh, m)?)?;
+    m.add_function(wrap_pyfunction!(world::evaluate_trajectory, m)?)?;
     m.add_function(wrap_pyfunction!(lab::bench, m)?)?;
     m.add_function(wrap_pyfunction!(lab::fuse_folder, m)?)?;
     m.add_class::<PyGridEnv>()?;

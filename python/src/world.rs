@@ -1,7 +1,8 @@
 //! `World`: a scene run by its own policy (PIBT, LaCAM, DCC with its shield, …) with the
 //! trajectory recorded, this tick's captured frames as arrays, the fleet's TSDF maps as
-//! meshes, and `evaluate_mesh` scoring one mesh against another (the Atlas protocol of
-//! `panofleet eval`).
+//! meshes, `evaluate_mesh` scoring one mesh against another (the Atlas protocol of
+//! `panofleet eval`) and `evaluate_trajectory` one camera trajectory against another (ATE and
+//! RPE as `panofleet eval-traj`).
 
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
@@ -137,6 +138,80 @@ pub fn evaluate_mesh(
                 &Parallelism::serial(),
             )
         })
+        .map_err(value_error)?;
+    Ok(serde_json::to_string(&report).expect("report serialises"))
+}
+
+/// A trajectory given as a TUM file or as rows of `t tx ty tz qx qy qz qw` (f64 bytes, 8 a row).
+fn stamped_poses(
+    path: Option<String>,
+    rows: Option<&[u8]>,
+    what: &str,
+) -> PyResult<Vec<(f64, CameraPose)>> {
+    match (path, rows) {
+        (Some(p), None) => panofleet::reconstruction::capture::read_tum(std::path::Path::new(&p))
+            .map_err(value_error),
+        (None, Some(bytes)) => {
+            if bytes.len() % 64 != 0 {
+                return Err(value_error(format!(
+                    "the {what} is not rows of 8 float64 numbers (t tx ty tz qx qy qz qw): {} bytes",
+                    bytes.len()
+                )));
+            }
+            bytes
+                .chunks_exact(64)
+                .enumerate()
+                .map(|(k, row)| {
+                    let v: Vec<f64> = row
+                        .chunks_exact(8)
+                        .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
+                        .collect();
+                    panofleet::reconstruction::capture::tum_pose(&v)
+                        .map_err(|e| value_error(format!("the {what}, row {k}: {e}")))
+                })
+                .collect()
+        }
+        _ => Err(value_error(format!(
+            "give the {what} as a TUM file path or as an (N, 8) array"
+        ))),
+    }
+}
+
+/// Scores an estimated camera trajectory against the true one (`panofleet eval-traj`): ATE
+/// after the alignment (`sim3`, `se3` or `none`), RPE over `delta` metres; JSON.
+#[pyfunction]
+#[pyo3(signature = (est_path, est_rows, ref_path, ref_rows, align="sim3", max_time_diff=0.01, delta=1.0))]
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_trajectory(
+    py: Python<'_>,
+    est_path: Option<String>,
+    est_rows: Option<&[u8]>,
+    ref_path: Option<String>,
+    ref_rows: Option<&[u8]>,
+    align: &str,
+    max_time_diff: f64,
+    delta: f64,
+) -> PyResult<String> {
+    use panofleet::reconstruction::{Alignment, TrajectoryOptions, evaluate_trajectory};
+    let estimated = stamped_poses(est_path, est_rows, "estimated trajectory")?;
+    let truth = stamped_poses(ref_path, ref_rows, "reference trajectory")?;
+    let alignment = match align {
+        "sim3" => Alignment::Sim3,
+        "se3" => Alignment::Se3,
+        "none" => Alignment::None,
+        other => {
+            return Err(value_error(format!(
+                "align={other:?}: use \"sim3\", \"se3\" or \"none\""
+            )));
+        }
+    };
+    let options = TrajectoryOptions {
+        alignment,
+        max_time_diff,
+        delta,
+    };
+    let report = py
+        .detach(|| evaluate_trajectory(&estimated, &truth, &options))
         .map_err(value_error)?;
     Ok(serde_json::to_string(&report).expect("report serialises"))
 }

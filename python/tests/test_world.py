@@ -93,3 +93,28 @@ def test_mesh_errors_are_exceptions(room):
     bad = panofleet.Mesh(np.zeros((3, 3), np.float32), np.array([[0, 1, 5]], np.uint32), np.zeros((3, 3), np.uint8))
     with pytest.raises(ValueError, match="face 0"):
         panofleet.evaluate_mesh(bad, bad)
+
+
+def test_trajectories_are_scored_as_evo_scores_them(root):
+    data = root / "tests" / "data" / "trajectory"
+    evo = json.loads((data / "evo-reference.json").read_text())
+    est, gt = data / "study-loop-estimated.tum", data / "study-loop-true.tum"
+    from_files = panofleet.evaluate_trajectory(est, gt)
+    # The same poses as arrays give the same scores.
+    rows = lambda p: np.loadtxt(p, comments="#")
+    from_arrays = panofleet.evaluate_trajectory(rows(est), rows(gt))
+    assert from_arrays == from_files
+    assert from_files["pairs"] == evo["pairs"] and from_files["rpe_pairs"] == evo["rpe_pairs"]
+    for part in ("ate", "rpe_translation", "rpe_rotation_deg"):
+        for stat in ("rmse", "mean", "median", "std", "min", "max"):
+            assert from_files[part][stat] == pytest.approx(evo[part][stat], rel=1e-9, abs=1e-12)
+    se3 = panofleet.evaluate_trajectory(est, gt, align="se3")
+    assert se3["scale"] == 1.0 and se3["ate"]["rmse"] > from_files["ate"]["rmse"]
+    with pytest.raises(ValueError, match="align"):
+        panofleet.evaluate_trajectory(est, gt, align="affine")
+    with pytest.raises(ValueError, match=r"\(N, 8\)"):
+        panofleet.evaluate_trajectory(np.zeros((4, 7)), gt)
+    bad = rows(gt)
+    bad[2, 4:8] = [0.0, 0.0, 0.0, 2.0]
+    with pytest.raises(ValueError, match="row 2.*quaternion"):
+        panofleet.evaluate_trajectory(bad, gt)

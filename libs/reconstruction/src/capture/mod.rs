@@ -16,5 +16,7 @@ pub mod reader;
 pub mod writer;
 
 pub use captured::{CapturedFrame, FrameKind, ViewFrame};
-pub use reader::{DatasetError, ProjectionHint, ReadOptions, Sequence, find_sequences, read_tum};
+pub use reader::{
+    DatasetError, ProjectionHint, ReadOptions, Sequence, find_sequences, read_tum, tum_pose,
+};
 pub use writer::{CameraInfo, CaptureWriter, ExportError, WriteOptions};

@@ -255,37 +255,35 @@ pub fn read_tum(path: &Path) -> Result<Vec<(f64, CameraPose)>, DatasetError> {
                     format!("not a number ({e}); a TUM line is `timestamp tx ty tz qx qy qz qw`"),
                 )
             })?;
-        if v.len() != 8 {
-            return Err(bad(
-                i + 1,
-                format!(
-                    "{} numbers; a TUM line is `timestamp tx ty tz qx qy qz qw` (8)",
-                    v.len()
-                ),
-            ));
-        }
-        if v.iter().any(|x| !x.is_finite()) {
-            return Err(bad(i + 1, "a NaN or infinite value".into()));
-        }
-        let q = glam::DQuat::from_xyzw(v[4], v[5], v[6], v[7]);
-        if (q.length() - 1.0).abs() > 1e-3 {
-            return Err(bad(
-                i + 1,
-                format!(
-                    "the quaternion (qx qy qz qw) has length {:.4}, not 1",
-                    q.length()
-                ),
-            ));
-        }
-        let m = glam::DMat4::from_rotation_translation(
-            q.normalize(),
-            glam::DVec3::new(v[1], v[2], v[3]),
-        );
-        let pose = CameraPose { camera_to_world: m };
-        validate_pose(&pose).map_err(|e| bad(i + 1, e.to_string()))?;
-        stamped.push((v[0], pose));
+        stamped.push(tum_pose(&v).map_err(|e| bad(i + 1, e))?);
     }
     Ok(stamped)
+}
+
+/// One TUM pose from its eight numbers `timestamp tx ty tz qx qy qz qw` (checked: finite, a
+/// unit quaternion within 1e-3, a valid pose).
+pub fn tum_pose(v: &[f64]) -> Result<(f64, CameraPose), String> {
+    if v.len() != 8 {
+        return Err(format!(
+            "{} numbers; a TUM line is `timestamp tx ty tz qx qy qz qw` (8)",
+            v.len()
+        ));
+    }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err("a NaN or infinite value".into());
+    }
+    let q = glam::DQuat::from_xyzw(v[4], v[5], v[6], v[7]);
+    if (q.length() - 1.0).abs() > 1e-3 {
+        return Err(format!(
+            "the quaternion (qx qy qz qw) has length {:.4}, not 1",
+            q.length()
+        ));
+    }
+    let m =
+        glam::DMat4::from_rotation_translation(q.normalize(), glam::DVec3::new(v[1], v[2], v[3]));
+    let pose = CameraPose { camera_to_world: m };
+    validate_pose(&pose).map_err(|e| e.to_string())?;
+    Ok((v[0], pose))
 }
 
 /// The poses of the frames `stems` of sequence `dir` from its TUM trajectory `path`

@@ -215,15 +215,28 @@ pub fn associate(estimated: &[f64], truth: &[f64], max_diff: f64) -> Vec<(usize,
     } else {
         (truth, estimated)
     };
+    // Sorted stamps (the usual case) are searched by bisection; others by a linear scan. Both
+    // take the first of equally near stamps.
+    let sorted = long.windows(2).all(|w| w[0] <= w[1]);
     let mut pairs = Vec::new();
     for (i, &t) in short.iter().enumerate() {
-        // The first nearest stamp, by a linear scan (stamps need not be sorted).
         let mut best: Option<(usize, f64)> = None;
-        for (j, &u) in long.iter().enumerate() {
-            let d = (u - t).abs();
+        let mut consider = |j: usize| {
+            let d = (long[j] - t).abs();
             if best.is_none_or(|(_, b)| d < b) {
                 best = Some((j, d));
             }
+        };
+        if sorted {
+            let k = long.partition_point(|&u| u < t);
+            if k > 0 {
+                consider(k - 1);
+            }
+            if k < long.len() {
+                consider(k);
+            }
+        } else {
+            (0..long.len()).for_each(&mut consider);
         }
         if let Some((j, d)) = best
             && d <= max_diff
@@ -519,6 +532,12 @@ mod tests {
             vec![(0, 0), (1, 1), (2, 2)]
         );
         assert!(associate(&est, &gt, 0.0).is_empty());
+        // Unsorted stamps find the same nearest ones by the scan.
+        let shuffled = [3.0, 0.001, 4.0, 0.999, 2.0];
+        assert_eq!(
+            associate(&est, &shuffled, 0.01),
+            vec![(0, 1), (1, 3), (2, 4)]
+        );
     }
 
     #[test]
